@@ -24,10 +24,34 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_replay)
 
-    p = sub.add_parser("score", help="score events against ground truth (Table I, labels)")
+    p = sub.add_parser(
+        "score",
+        help="score events against ground truth (Table I, labels, Table II)",
+        description="Table I (detection), label accuracy, and Table II (selective "
+        "identification from each object's last prediction before its label).",
+    )
     p.add_argument("--truth", required=True, help="truth.json from the simulator")
     p.add_argument("--events", required=True, help="events.jsonl from replay")
     p.add_argument("--json", action="store_true", help="print the scores as JSON")
+    p.add_argument(
+        "--after-minute",
+        type=float,
+        default=10.0,
+        metavar="M",
+        help="Table II: objects entering the anterior view from minute M on (default 10)",
+    )
+    p.add_argument(
+        "--until-minute",
+        type=float,
+        metavar="M",
+        help="Table II: ... and before minute M (default: to the end)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=0.5,
+        help="Table II: predict removed when p_remove >= this (default 0.5)",
+    )
     p.set_defaults(func=cmd_score)
 
     p = sub.add_parser(
@@ -89,7 +113,22 @@ def cmd_score(args: argparse.Namespace) -> int:
     from daemon.score import score
     from daemon.truth import load_truth
 
-    result = score(load_truth(args.truth), read_events(args.events))
+    if args.after_minute < 0:
+        raise ConfigError(f"--after-minute must be 0 or more, not {args.after_minute:g}")
+    if args.until_minute is not None and args.until_minute <= args.after_minute:
+        raise ConfigError(
+            f"--until-minute ({args.until_minute:g}) must be after --after-minute "
+            f"({args.after_minute:g})"
+        )
+    if not 0.0 <= args.threshold <= 1.0:
+        raise ConfigError(f"--threshold must be between 0 and 1, not {args.threshold:g}")
+    result = score(
+        load_truth(args.truth),
+        read_events(args.events),
+        after_minute=args.after_minute,
+        until_minute=args.until_minute,
+        threshold=args.threshold,
+    )
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:

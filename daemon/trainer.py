@@ -1,0 +1,163 @@
+"""The learner proper: RMSProp steps on the training memory, exports and checkpoints.
+
+It runs in the learner process (learner_proc.py) and knows nothing of cameras: labelled crops
+come in, ONNX models and checkpoints go out. Every random draw comes from one generator seeded
+by the config, and torch runs single-threaded by default, so the same inputs give the same
+weights — replay is deterministic."""
+
+from __future__ import annotations
+
+import io
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from daemon.config import LearnConfig
+from daemon.export import parity, to_onnx
+from daemon.memory import TrainingMemory
+from daemon.modelstore import Manifest, ModelStore, write_atomic
+from daemon.net import build_net, to_nchw
+
+log = logging.getLogger("vegbot.learn")
+
+CHECKPOINT = "checkpoint.pt"
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass
+class StepResult:
+    step: int
+    loss: float
+    seconds: float
+
+
+class Trainer:
+    def __init__(self, cfg: LearnConfig, state_dir: Path) -> None:
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        torch.set_num_threads(cfg.train_threads)
+        self.net = build_net(cfg).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        # L2 regularisation as weight decay: RMSProp adds l2 * w to each gradient, which is the
+        # gradient of (l2 / 2) * |w|^2 added to the loss.
+        self.optimiser = torch.optim.RMSprop(
+            self.net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps, weight_decay=cfg.l2
+        )
+        self.loss_fn = nn.CrossEntropyLoss()
+        self.memory = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.step_count = 0
+        self.version = 0
+        self.state_dir = Path(state_dir)
+        self.store = ModelStore(self.state_dir / "models")
+        self.probe: np.ndarray | None = None  # fixed after the first labels, for parity checks
+
+    def add(self, frame: int, removed: bool, crops: np.ndarray) -> None:
+        self.memory.add(frame, removed, crops)
+        if self.probe is None:
+            self.probe = to_nchw(crops[:4])
+
+    def step(self, frame: int) -> StepResult | None:
+        """One RMSProp step on a batch drawn at anterior frame `frame`; None if nothing to learn."""
+        self.memory.advance(frame)
+        if not self.memory.ready():
+            return None
+        t0 = time.perf_counter()
+        images, labels = self.memory.batch(self.cfg.batch, self.rng)
+        x = torch.from_numpy(to_nchw(images))
+        if self.cfg.augment:
+            x = self._flip(x)
+        x = x.contiguous(memory_format=torch.channels_last)
+        y = torch.from_numpy(labels)
+        self.net.train()
+        self.optimiser.zero_grad(set_to_none=True)
+        loss = self.loss_fn(self.net(x), y)
+        loss.backward()
+        self.optimiser.step()
+        self.step_count += 1
+        return StepResult(self.step_count, loss.item(), time.perf_counter() - t0)
+
+    def _flip(self, x: torch.Tensor) -> torch.Tensor:
+        """Each crop flipped left-right and/or upside down at random: produce has neither."""
+        n = x.shape[0]
+        h = torch.from_numpy(self.rng.random(n) < 0.5)
+        v = torch.from_numpy(self.rng.random(n) < 0.5)
+        x = torch.where(h[:, None, None, None], x.flip(3), x)
+        return torch.where(v[:, None, None, None], x.flip(2), x)
+
+    def export(self) -> Manifest:
+        """Publish the current weights as the next model version."""
+        t0 = time.perf_counter()
+        model = to_onnx(self.net, self.cfg.input_size)
+        probe = self.probe if self.probe is not None else np.zeros(
+            (1, 3, self.cfg.input_size, self.cfg.input_size), np.float32
+        )
+        diff = parity(self.net, model, probe)
+        if not diff < 1e-3:
+            raise RuntimeError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
+        self.version += 1
+        manifest = self.store.publish(self.version, self.step_count, model, diff)
+        log.info(
+            "model %d published at step %d: %d bytes, parity %.2g, %.0f ms",
+            self.version, self.step_count, len(model), diff, 1000 * (time.perf_counter() - t0),
+            extra={"MODEL_VERSION": self.version, "PARITY": f"{diff:.3g}"},
+        )
+        return manifest
+
+    def _shape(self) -> tuple[int, ...]:
+        c = self.cfg
+        return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc)
+
+    def save_checkpoint(self) -> Path:
+        """Weights, optimiser, counters, random state and training memory, written atomically:
+        a kill -9 mid-write leaves the previous checkpoint whole."""
+        buf = io.BytesIO()
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "net": self.net.state_dict(),
+                "optimiser": self.optimiser.state_dict(),
+                "step": self.step_count,
+                "version": self.version,
+                "rng": self.rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(),
+                "memory": self.memory.state(),
+                "probe": self.probe,
+                "shape": self._shape(),
+            },
+            buf,
+        )
+        path = self.state_dir / CHECKPOINT
+        write_atomic(path, buf.getvalue())
+        return path
+
+    def load_checkpoint(self) -> bool:
+        """Continue from STATE/checkpoint.pt; False when there is none."""
+        path = self.state_dir / CHECKPOINT
+        if not path.exists():
+            return False
+        try:
+            ck = torch.load(path, weights_only=False)
+        except Exception as e:  # torch raises many kinds for a damaged file
+            raise RuntimeError(f"{path}: unreadable checkpoint: {e}") from None
+        shape = self._shape()
+        if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck["shape"]) != shape:
+            raise RuntimeError(
+                f"{path}: checkpoint is for a net of shape {tuple(ck.get('shape', ()))}, "
+                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc)"
+            )
+        self.net.load_state_dict(ck["net"])
+        self.optimiser.load_state_dict(ck["optimiser"])
+        self.step_count = int(ck["step"])
+        # Models exported after this checkpoint keep their numbers: versions only go up.
+        current = self.store.current()
+        self.version = max(int(ck["version"]), current.version if current else 0)
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        self.memory.restore(ck["memory"])
+        self.probe = ck["probe"]
+        return True

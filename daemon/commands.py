@@ -16,12 +16,30 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay",
         help="run the pipeline on two recorded camera streams",
-        description="Run detection, tracking and labelling on the two sources of a "
-        "scene config as fast as the machine allows; deterministic.",
+        description="Run detection, tracking, labelling and online learning on the two "
+        "sources of a scene config as fast as the machine allows. Deterministic: the same "
+        "footage and config give the same events. Each anterior object gets a prediction "
+        "before its label; the learner trains in a process of its own ([learn] in the config; "
+        "enabled = false turns it off).",
     )
     p.add_argument("--config", required=True, help="scene.toml (sources are relative to it)")
     p.add_argument("--events", help="write events here (JSON lines)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument(
+        "--state-dir",
+        help="keep the learner's models and checkpoint here (default: a temporary folder)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue learning from the checkpoint in --state-dir",
+    )
+    p.add_argument(
+        "--after-minute",
+        type=float,
+        default=10.0,
+        help="the summary scores predictions made after this minute of belt (default 10)",
+    )
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser(
@@ -102,7 +120,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from daemon.replay import run_replay
 
     cfg = load_config(args.config)
-    summary = run_replay(cfg, args.events, progress=not args.quiet)
+    if args.resume and not args.state_dir:
+        raise ConfigError("--resume needs --state-dir (where the checkpoint is)")
+    summary = run_replay(
+        cfg,
+        args.events,
+        progress=not args.quiet,
+        state_dir=Path(args.state_dir) if args.state_dir else None,
+        resume=args.resume,
+        after_minute=args.after_minute,
+    )
     if not args.quiet:
         print("\n".join(summary.lines()))
     return 0

@@ -77,6 +77,44 @@ class CropConfig:
 
 
 @dataclass(frozen=True)
+class LearnConfig:
+    """The online learner. The optimiser, buffer and stride are the paper's; the widths and the
+    input size were chosen by measurement (README, "Learning"): the paper-size net is far too slow
+    for a step every 5 frames on one core."""
+
+    enabled: bool = True
+    input_size: int = 48  # crops are resized to this square before the net
+    kernel: int = 3  # convolution kernel side; 5 (the paper's) costs twice as much here
+    conv1: int = 16
+    conv2: int = 32
+    fc: int = 128
+    batch: int = 32
+    lr: float = 1e-4  # RMSProp eta
+    beta: float = 0.9  # RMSProp decay
+    eps: float = 1e-10
+    l2: float = 1e-4  # L2 regularisation, as weight decay
+    buffer_frames: int = 100  # iota: crops labelled within the last this many anterior frames
+    step_every_frames: int = 5  # xi: one RMSProp step per this many anterior frames
+    # Imbalance and forgetting: the paper's buffer holds 3-4 objects, so the rare class is
+    # absent from most steps. Part of each batch comes from a memory of each class's most
+    # recent crops, drawn half and half. 0 turns the memory off (the paper's exact scheme).
+    memory_per_class: int = 2000
+    recent_fraction: float = 0.5  # share of a batch from the iota buffer when memory is on
+    augment: bool = True  # random flips: produce has no up or left
+    min_crops: int = 3  # a track needs this many crops for a prediction
+    threshold: float = 0.5  # p_remove at or above this means "remove"
+    export_every_steps: int = 25
+    export_every_s: float = 10.0  # belt seconds; whichever of the two comes first
+    checkpoint_every_steps: int = 200
+    # Replay: a model exported at step s serves predictions from step s + this, the hand-off
+    # a live export takes, so replay is deterministic and the trainer may run ahead in parallel.
+    handoff_steps: int = 3
+    seed: int = 0
+    train_threads: int = 1
+    infer_threads: int = 1
+
+
+@dataclass(frozen=True)
 class Config:
     path: Path | None
     belt: BeltConfig
@@ -85,6 +123,7 @@ class Config:
     track: TrackConfig = field(default_factory=TrackConfig)
     observe: ObserveConfig = field(default_factory=ObserveConfig)
     crops: CropConfig = field(default_factory=CropConfig)
+    learn: LearnConfig = field(default_factory=LearnConfig)
     io: Any = None  # firmware_io.config.IoConfig when an [io] table is present
 
     def resolve_source(self, source: str) -> str:
@@ -125,6 +164,7 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         track=_track(root.table("track")),
         observe=_observe(root.table("observe")),
         crops=_crops(root.table("crops")),
+        learn=_learn(root.table("learn")),
         io=_io(root),
     )
     root.check_unused()
@@ -242,6 +282,45 @@ def _crops(t: Table) -> CropConfig:
         size=t.getint("size", d.size, minval=8, maxval=512),
         per_track=t.getint("per_track", d.per_track, minval=1, maxval=1000),
     )
+    t.check_unused()
+    return cfg
+
+
+def _learn(t: Table) -> LearnConfig:
+    d = LearnConfig()
+    cfg = LearnConfig(
+        enabled=t.getbool("enabled", d.enabled),
+        input_size=t.getint("input_size", d.input_size, minval=16, maxval=256),
+        kernel=t.getint("kernel", d.kernel, minval=1, maxval=15),
+        conv1=t.getint("conv1", d.conv1, minval=1, maxval=512),
+        conv2=t.getint("conv2", d.conv2, minval=1, maxval=512),
+        fc=t.getint("fc", d.fc, minval=1, maxval=4096),
+        batch=t.getint("batch", d.batch, minval=1, maxval=1024),
+        lr=t.getfloat("lr", d.lr, above=0.0, maxval=1.0),
+        beta=t.getfloat("beta", d.beta, minval=0.0, maxval=0.9999),
+        eps=t.getfloat("eps", d.eps, above=0.0, maxval=1.0),
+        l2=t.getfloat("l2", d.l2, minval=0.0, maxval=1.0),
+        buffer_frames=t.getint("buffer_frames", d.buffer_frames, minval=1, maxval=1_000_000),
+        step_every_frames=t.getint("step_every_frames", d.step_every_frames, minval=1,
+                                   maxval=100_000),
+        memory_per_class=t.getint("memory_per_class", d.memory_per_class, minval=0,
+                                  maxval=1_000_000),
+        recent_fraction=t.getfloat("recent_fraction", d.recent_fraction, minval=0.0, maxval=1.0),
+        augment=t.getbool("augment", d.augment),
+        min_crops=t.getint("min_crops", d.min_crops, minval=1, maxval=1000),
+        threshold=t.getfloat("threshold", d.threshold, above=0.0, maxval=1.0),
+        export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,
+                                    maxval=1_000_000),
+        export_every_s=t.getfloat("export_every_s", d.export_every_s, above=0.0),
+        checkpoint_every_steps=t.getint("checkpoint_every_steps", d.checkpoint_every_steps,
+                                        minval=1, maxval=1_000_000),
+        handoff_steps=t.getint("handoff_steps", d.handoff_steps, minval=0, maxval=100_000),
+        seed=t.getint("seed", d.seed, minval=0, maxval=2**31 - 1),
+        train_threads=t.getint("train_threads", d.train_threads, minval=1, maxval=64),
+        infer_threads=t.getint("infer_threads", d.infer_threads, minval=1, maxval=64),
+    )
+    if cfg.kernel % 2 == 0:
+        raise ConfigError(f"{t.key('kernel')}: {cfg.kernel} must be odd (same-size convolutions)")
     t.check_unused()
     return cfg
 

@@ -59,11 +59,11 @@ class AuditedPipeline(Pipeline):
 
     summaries: dict[int, TrackSummary] = field(default_factory=dict)
 
-    def _finished(self, tracks: list[TrackSummary]) -> None:
+    def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
         for tr in tracks:
             if tr.camera == "anterior":
                 self.summaries[tr.id] = tr
-        super()._finished(tracks)
+        super()._finished(tracks, frame, t)
 
 
 @dataclass

@@ -49,6 +49,8 @@ class Observer:
     # Learned correction to distance_cm from recent matches (a tape-measured distance is rarely
     # exact, and the speed estimate has a small bias).
     _offsets: deque[float] = field(default_factory=lambda: deque(maxlen=9))
+    # Tracks labelled since the last drain_labelled(), with the label: the learner's input.
+    labelled: list[tuple[TrackSummary, bool]] = field(default_factory=list)
 
     def add_anterior(self, track: TrackSummary) -> None:
         for i, other in enumerate(self.pending):
@@ -138,6 +140,7 @@ class Observer:
         moved: bool,
     ) -> dict[str, Any]:
         self.pending.remove(a)
+        self.labelled.append((a, removed))
         self.stats.labels += 1
         if removed:
             self.stats.removed += 1
@@ -158,6 +161,10 @@ class Observer:
             "posterior_track": None if match is None else match.track.id,
             "moved": moved,
         }
+
+    def drain_labelled(self) -> list[tuple[TrackSummary, bool]]:
+        out, self.labelled = self.labelled, []
+        return out
 
     def _prune(self, confirmed: float) -> None:
         """Posterior tracks too far downstream for any undecided anterior track to claim."""

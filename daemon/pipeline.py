@@ -1,8 +1,8 @@
 """The wiring: camera frames in, detection and label events out. One place connects the stages;
 each stage knows nothing of the others.
 
-    frame ─► detect ─► track ─┬─► crops (anterior)
-                              └─► observe (both cameras) ─► labels
+    frame ─► detect ─► track ─┬─► crops (anterior) ─► learning: predictions
+                              └─► observe (both cameras) ─► labels ─► learning: training
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import Config
 from daemon.crops import crop_object
 from daemon.detect import Detector
+from daemon.learning import LearningStage
 from daemon.observe import Observer
 from daemon.sources import Frame
 from daemon.track import Tracker, TrackSummary
@@ -39,11 +40,13 @@ class Pipeline:
     detections: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     track_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     skipped: dict[str, int] = field(default_factory=dict)  # frames each camera lost, as measured
+    learning: LearningStage | None = None
 
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
+        self._last_anterior = (0, 0.0)
         self.observer = Observer(
             self.cfg.observe,
             self.cfg.cameras.distance_cm,
@@ -95,16 +98,30 @@ class Pipeline:
         self.belt.advance(t, update.speed_samples)
         events = update.detections
         self.detections[name] += len(events)
-        self._finished(update.finished)
+        if name == "anterior":
+            self._last_anterior = (frame.index, t)
+            if self.learning is not None:
+                self.learning.on_anterior_frame(frame.index, t)
+        self._finished(update.finished, frame.index, t)
         if name == "posterior":
             self._last_posterior = (frame.index, t)
             events += self.observer.update(frame.index, t)
-        return events
+        return events + self._learn()
 
-    def _finished(self, tracks: list[TrackSummary]) -> None:
+    def _learn(self) -> list[dict[str, Any]]:
+        labelled = self.observer.drain_labelled()
+        if self.learning is None:
+            return []
+        for track, removed in labelled:
+            self.learning.on_label(track, removed)
+        return self.learning.events()
+
+    def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
         for tr in tracks:
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
+                if self.learning is not None:
+                    self.learning.predict(tr, frame, t)
                 self.observer.add_anterior(tr)
             else:
                 self.observer.add_posterior(tr)
@@ -117,7 +134,11 @@ class Pipeline:
                 update = cam.tracker.flush()
                 events += update.detections
                 self.detections[name] += len(update.detections)
-                self._finished(update.finished)
+                last = self._last_anterior if name == "anterior" else self._last_posterior
+                self._finished(update.finished, *last)
         events += self.observer.update(*self._last_posterior)
         self.observer.finish()
+        events += self._learn()
+        if self.learning is not None:
+            events += self.learning.close()
         return events

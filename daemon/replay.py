@@ -3,15 +3,46 @@
 from __future__ import annotations
 
 import sys
+import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from daemon.config import Config
 from daemon.events import EventWriter
+from daemon.learning import LearningStage
 from daemon.pipeline import CAMERAS, Pipeline
+from daemon.prequential import Prequential, PrequentialCounter
 from daemon.progress import Progress
 from daemon.sources import Frame, Prefetcher, VideoFileSource, open_source
+
+
+@dataclass
+class LearningSummary:
+    predictions: int
+    steps: int
+    models: int
+    step_ms: float  # median over the last steps
+    waited_s: float  # time replay waited for the learner
+    after_minute: float
+    score: Prequential = field(default_factory=Prequential)
+
+    def lines(self) -> list[str]:
+        s = self.score
+        out = [
+            f"learning      {self.steps} steps ({self.step_ms:.0f} ms each), {self.models} models, "
+            f"{self.predictions} predictions; waited {self.waited_s:.1f} s for the learner",
+        ]
+        if s.judged:
+            out.append(
+                f"vs labels     after minute {self.after_minute:g}: accuracy "
+                f"{100 * s.accuracy:.2f} % (never-remove {100 * s.baseline:.2f} %), removed "
+                f"recall {100 * s.recall:.1f} %, precision {100 * s.precision:.1f} % "
+                f"({s.judged} objects)"
+            )
+        else:
+            out.append(f"vs labels     no labelled objects after minute {self.after_minute:g}")
+        return out
 
 
 @dataclass
@@ -31,6 +62,7 @@ class ReplaySummary:
     belt_time_s: float
     speed_cm_s: float
     offset_cm: float
+    learning: LearningSummary | None = None
 
     @property
     def fps(self) -> float:
@@ -53,10 +85,35 @@ class ReplaySummary:
             f"unexplained   {self.orphans} posterior objects with no anterior origin",
             f"belt          {self.speed_cm_s:.1f} cm/s at the end; distance correction "
             f"{self.offset_cm:+.1f} cm",
-        ]
+        ] + (self.learning.lines() if self.learning else [])
 
 
-def run_replay(cfg: Config, events_path: str | Path | None, progress: bool = True) -> ReplaySummary:
+def run_replay(
+    cfg: Config,
+    events_path: str | Path | None,
+    progress: bool = True,
+    *,
+    state_dir: Path | None = None,
+    resume: bool = False,
+    after_minute: float = 10.0,
+) -> ReplaySummary:
+    """With [learn] enabled, the learner's models and checkpoint go to state_dir (a temporary
+    folder when None)."""
+    if not cfg.learn.enabled:
+        return _replay(cfg, events_path, progress, None, after_minute)
+    if state_dir is not None:
+        return _replay(cfg, events_path, progress, (Path(state_dir), resume), after_minute)
+    with tempfile.TemporaryDirectory(prefix="vegbot-replay-") as tmp:
+        return _replay(cfg, events_path, progress, (Path(tmp), False), after_minute)
+
+
+def _replay(
+    cfg: Config,
+    events_path: str | Path | None,
+    progress: bool,
+    learn: tuple[Path, bool] | None,
+    after_minute: float,
+) -> ReplaySummary:
     sources = {
         name: open_source(cfg.resolve_source(getattr(cfg.cameras, name).source), cfg.cameras.fps)
         for name in CAMERAS
@@ -65,6 +122,11 @@ def run_replay(cfg: Config, events_path: str | Path | None, progress: bool = Tru
     feeds = {name: Prefetcher(src) for name, src in sources.items()}
     pipe = Pipeline(cfg)
     writer = EventWriter(events_path)
+    counter = PrequentialCounter(60.0 * after_minute, cfg.learn.threshold)
+    if learn is not None:
+        pipe.learning = LearningStage(
+            cfg.learn, learn[0], cfg.cameras.fps, resume=learn[1], deterministic=True
+        )
     bar = Progress(total, enabled=progress and sys.stderr.isatty())
     t0 = time.perf_counter()
     last_t = 0.0
@@ -79,20 +141,39 @@ def run_replay(cfg: Config, events_path: str | Path | None, progress: bool = Tru
             # tracks feed the belt speed the posterior uses.
             name = min(heads, key=lambda n: (pipe.clock(n, heads[n]), CAMERAS.index(n)))
             frame = heads.pop(name)
-            writer.write_all(pipe.process(name, frame))
+            events = pipe.process(name, frame)
+            writer.write_all(events)
+            counter.feed(events)
             last_t = max(last_t, pipe.clock(name, frame))
             following = feeds[name].next()
             if following is not None:
                 heads[name] = following
             bar.step()
-        writer.write_all(pipe.flush())
+        events = pipe.flush()
+        writer.write_all(events)
+        counter.feed(events)
     finally:
+        if pipe.learning is not None and pipe.learning.learner.alive:
+            pipe.learning.close()  # an interrupted replay still stops the learner process
         for f in feeds.values():
             f.close()
         writer.close()
         bar.close()
     seconds = time.perf_counter() - t0
     obs = pipe.observer.stats
+    learned = None
+    if pipe.learning is not None:
+        st = pipe.learning.learner.stats
+        learned = LearningSummary(
+            predictions=pipe.learning.predictions,
+            steps=st.done,
+            models=st.exports,
+            step_ms=1000 * sorted(st.step_seconds)[len(st.step_seconds) // 2]
+            if st.step_seconds else 0.0,
+            waited_s=st.waited_s,
+            after_minute=after_minute,
+            score=counter.score,
+        )
     return ReplaySummary(
         frames=dict(pipe.frames),
         corrupt={n: sources[n].stats.corrupt for n in CAMERAS},
@@ -111,4 +192,5 @@ def run_replay(cfg: Config, events_path: str | Path | None, progress: bool = Tru
         belt_time_s=last_t + 1.0 / cfg.cameras.fps,
         speed_cm_s=pipe.belt.speed_cm_s,
         offset_cm=pipe.observer.offset_cm,
+        learning=learned,
     )

@@ -1,7 +1,9 @@
 """Learning curves: the moving-window numbers by hand, and the PNG they draw."""
 
 import importlib.util
+import json
 import math
+import sys
 from pathlib import Path
 
 import cv2
@@ -82,10 +84,7 @@ def test_empty_runs_still_draw(tmp_path):
 
 
 def test_cli(tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location("curves_cli", ROOT / "tools" / "curves.py")
-    assert spec is not None and spec.loader is not None
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = load_tool("curves")
     tp, ep, _ = write_clip(tmp_path)
     out = tmp_path / "c.png"
     argv = ["--truth", str(tp), "--events", str(ep), "--label", "mine", "--events", str(ep)]
@@ -93,5 +92,146 @@ def test_cli(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "mine" in text and "events" in text and "28.57%" in text
     assert cv2.imread(str(out)).shape == (650, 900, 3)
-    assert cli.main(["--truth", str(tmp_path / "nope.json"), "--events", str(ep),
-                     "--out", str(out)]) == 65  # fmt: skip
+    assert (
+        cli.main(["--truth", str(tmp_path / "nope.json"), "--events", str(ep), "--out", str(out)])
+        == 65
+    )
+
+
+# ----- tools/sweep.py --------------------------------------------------------------------------
+
+SCENE = """\
+# Written by `vegbot simulate`; nominal settings of the simulated belt.
+[belt]
+speed_cm_s = 50.0
+direction = "+x"
+[cameras]
+fps = 30.0
+distance_cm = 90.0
+px_per_cm = 4.9
+[cameras.anterior]
+source = "anterior.mp4"
+roi = [0, 150, 640, 330]  # belt band
+[cameras.posterior]
+source = "/abs/posterior.mp4"
+roi = [0, 150, 640, 330]
+"""
+
+FAKE_VEGBOT = """\
+import json, pathlib, sys, tomllib
+args = sys.argv[1:]
+assert args[0] == "replay" and "--quiet" in args, args
+cfg = tomllib.loads(pathlib.Path(args[args.index("--config") + 1]).read_text())
+assert pathlib.Path(cfg["cameras"]["anterior"]["source"]).is_file()
+learn = cfg["learn"]
+if learn.get("buffer_frames") == 400:
+    print("vegbot: out of memory", file=sys.stderr)
+    sys.exit(70)
+out = []
+for line in pathlib.Path(TEMPLATE).read_text().splitlines():
+    e = json.loads(line)
+    if e["type"] == "prediction" and learn.get("step_every_frames") == 2:
+        e["p_remove"] = 0.0  # this run never says "remove"
+    out.append(json.dumps(e))
+pathlib.Path(args[args.index("--events") + 1]).write_text("\\n".join(out) + "\\n")
+"""
+
+
+def load_tool(name):
+    spec = importlib.util.spec_from_file_location(f"{name}_cli", ROOT / "tools" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_toml_writer_round_trips():
+    import datetime as dt
+    import tomllib
+
+    sweep = load_tool("sweep")
+    data = {
+        "top": 1,
+        "name with space": 'quote " backslash \\ newline \n tab \t é',
+        "neg": -2.5e-10,
+        "inf": float("inf"),
+        "flags": [True, False],
+        "when": dt.datetime(2020, 1, 2, 3, 4, 5),
+        "day": dt.date(2020, 1, 2),
+        "belt": {"speed_cm_s": 50.0, "direction": "+x"},
+        "cameras": {"fps": 30.0, "anterior": {"roi": [[0, 1], [2, 3]], "source": "a.mp4"}},
+        "only": {"nested": {"deep": {"x": 1}}},
+        "empty": {},
+        "io": {"lanes": [{"coil": 0, "x": {"y": 1}}, {"coil": 1}], "mode": "dry-run"},
+        "inline": [{"a": 1}, 2],
+    }
+    assert tomllib.loads(sweep.dump_toml(data, "a\ncomment")) == data
+
+
+def test_sweep_config_sets_one_learn_key(tmp_path):
+    import tomllib
+
+    sweep = load_tool("sweep")
+    clip = tmp_path / "clip"
+    clip.mkdir()
+    scene = tomllib.loads(SCENE)
+    cfg = sweep.sweep_config(scene, clip, "buffer_frames", 25)
+    assert cfg["learn"] == {"buffer_frames": 25}
+    assert cfg["cameras"]["anterior"]["source"] == str((clip / "anterior.mp4").resolve())
+    assert cfg["cameras"]["posterior"]["source"] == "/abs/posterior.mp4"
+    assert {k: v for k, v in cfg.items() if k != "learn"} | {"cameras": None} == scene | {
+        "cameras": None
+    }
+    assert "learn" not in scene  # the scene itself is untouched
+    scene["learn"] = {"buffer_frames": 100, "lr": 1e-4}
+    cfg = sweep.sweep_config(scene, clip, "step_every_frames", 10)
+    assert cfg["learn"] == {"buffer_frames": 100, "lr": 1e-4, "step_every_frames": 10}
+    assert sweep.absolute_source("/dev/video0", clip) == "/dev/video0"
+    assert sweep.absolute_source("0", clip) == "0"
+
+
+def test_sweep_runs_replays_and_tabulates(tmp_path, capsys):
+    sweep = load_tool("sweep")
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    clip.mkdir()
+    _, template, _ = write_clip(clip)
+    (clip / "scene.toml").write_text(SCENE + "[learn]\nbuffer_frames = 100\nlr = 0.0001\n")
+    (clip / "anterior.mp4").write_bytes(b"")
+    fake = tmp_path / "fake_vegbot.py"
+    fake.write_text(f"TEMPLATE = {str(template)!r}\n" + FAKE_VEGBOT)
+    argv = ["--clip", str(clip), "--out", str(out), "--buffers", "50,400", "--strides", "2,5"]
+    argv += ["--after-minute", "1", "--vegbot", f"{sys.executable} {fake}"]
+    assert sweep.main(argv) == 1  # buffer 400 failed, the rest ran
+    text = capsys.readouterr().out
+    rows = {line.split()[0]: line.split()[1:] for line in text.splitlines() if line[:2] == "  "}
+    assert rows["50"][:4] == ["7", "28.57%", "50.00%", "25.00%"]
+    assert rows["400"][0] == "failed:" and "out of memory" in " ".join(rows["400"])
+    assert rows["2"][:4] == ["7", "57.14%", "0.00%", "0.00%"]  # never removes: right on 4 kept
+    assert rows["5"][:2] == ["7", "28.57%"]
+    for name in ("buffer", "stride"):
+        assert cv2.imread(str(out / f"{name}.png")).shape == (650, 900, 3)
+    import tomllib
+
+    cfg = tomllib.loads((out / "stride_2" / "scene.toml").read_text())
+    assert cfg["learn"] == {"buffer_frames": 100, "lr": 0.0001, "step_every_frames": 2}
+    assert tomllib.loads((out / "buffer_50" / "scene.toml").read_text())["learn"] == {
+        "buffer_frames": 50,
+        "lr": 0.0001,
+    }
+    summary = json.loads((out / "sweep.json").read_text())
+    strides = {r["value"]: r for r in summary["stride"]["runs"]}
+    assert strides[2]["worker"]["accuracy"] == pytest.approx(4 / 7)
+    assert summary["buffer"]["key"] == "buffer_frames"
+    assert "out of memory" in summary["buffer"]["runs"][1]["error"]
+    # Again with --reuse and a vegbot that always fails: only the failed run is tried again.
+    argv[argv.index("--vegbot") + 1] = "false"
+    assert sweep.main([*argv, "--reuse"]) == 1
+    text = capsys.readouterr().out
+    assert text.count("reusing") == 3 and "buffer_400: replay exited 1" in text
+
+
+def test_sweep_needs_a_clip(tmp_path, capsys):
+    sweep = load_tool("sweep")
+    assert sweep.main(["--clip", str(tmp_path), "--out", str(tmp_path / "o")]) != 0
+    assert "scene.toml" in capsys.readouterr().err

@@ -65,6 +65,8 @@ class AuditRow:
     removed: bool
     moved: bool
     labelled_at: float
+    prediction: float | None = None  # p_remove made before the label; None without a model
+    model_version: str | None = None
 
 
 _COLUMNS = [f.name for f in fields(AuditRow)]

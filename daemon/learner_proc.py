@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
 import queue
 import signal
 import time
@@ -55,8 +56,11 @@ class LearnerStats:
 
 
 def _child_main(cfg: LearnConfig, state_dir: str, resume: bool, inbox: Any, outbox: Any) -> None:
-    # Ctrl-C reaches the whole process group; the parent decides when the learner stops.
+    # Ctrl-C reaches the whole process group and systemd signals the whole cgroup: the parent
+    # decides when the learner stops, after it has written its checkpoint.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    parent = os.getppid()
     try:
         from daemon.trainer import Trainer
 
@@ -64,7 +68,12 @@ def _child_main(cfg: LearnConfig, state_dir: str, resume: bool, inbox: Any, outb
         resumed = trainer.load_checkpoint() if resume else False
         outbox.put(("ready", trainer.step_count, trainer.version, resumed))
         while True:
-            msg = inbox.get()
+            try:
+                msg = inbox.get(timeout=1.0)
+            except queue.Empty:
+                if os.getppid() != parent:  # the daemon was killed: nobody will stop us
+                    return
+                continue
             kind = msg[0]
             if kind == "label":
                 trainer.add(msg[1], msg[2], msg[3])

@@ -45,6 +45,11 @@ class LearningStage:
         self.predictions = 0
         self._pending: list[tuple[dict[str, Any], Future[Prediction]]] = []
 
+    @property
+    def model(self) -> int:
+        """The version serving now (0: none yet)."""
+        return self.inference.predictor.version
+
     def on_anterior_frame(self, frame: int, t: float) -> None:
         self.anterior_frame = frame
         self.learner.tick(frame, t)

@@ -25,6 +25,7 @@ from daemon.capture import Capture
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
+from daemon.learning import LearningStage
 from daemon.merge import EndOfStreams, Merger
 from daemon.paced import PacedFileSource
 from daemon.pipeline import CAMERAS, Pipeline
@@ -77,8 +78,17 @@ class LiveStats:
 class Processor:
     """The processing thread: merged frames through the pipeline; labels to audit/events/log."""
 
-    def __init__(self, cfg: Config, merger: Merger, audit: AuditLog, events: EventWriter) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        merger: Merger,
+        audit: AuditLog,
+        events: EventWriter,
+        learning: LearningStage | None = None,
+    ) -> None:
         self.pipe = AuditedPipeline(cfg)
+        self.pipe.learning = learning
+        self.predictions: dict[int, dict[str, Any]] = {}  # track -> its latest prediction
         self.merger = merger
         self.audit = audit
         self.events = events
@@ -116,11 +126,14 @@ class Processor:
             self.events.write(e)
             if e["type"] == "label":
                 self._label(e)
+            elif e["type"] == "prediction":
+                self.predictions[e["track"]] = e
 
     def _label(self, e: dict[str, Any]) -> None:
         self.stats.labels += 1
         self.stats.removed += bool(e["removed"])
         tr = self.pipe.summaries.pop(e["track"], None)
+        pred = self.predictions.pop(e["track"], None)
         self.audit.record(
             AuditRow(
                 track=e["track"],
@@ -135,6 +148,8 @@ class Processor:
                 removed=bool(e["removed"]),
                 moved=bool(e.get("moved", False)),
                 labelled_at=time.time(),
+                prediction=None if pred is None or not pred["model"] else pred["p_remove"],
+                model_version=None if pred is None or not pred["model"] else str(pred["model"]),
             )
         )
         verdict = "removed by the worker" if e["removed"] else "kept"
@@ -156,11 +171,12 @@ class LiveDaemon:
         audit: AuditLog,
         events: EventWriter,
         notifier: Notifier,
+        learning: LearningStage | None = None,
     ) -> None:
         self.wake = threading.Condition()
         self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
         self.merger = Merger(self.captures, self.wake)
-        self.processor = Processor(cfg, self.merger, audit, events)
+        self.processor = Processor(cfg, self.merger, audit, events, learning)
         self.audit = audit
         self.notifier = notifier
         self.ready = False
@@ -219,10 +235,15 @@ class LiveDaemon:
         fps = (frames - f0) / max(now - t0, 1e-6)
         s = self.processor.stats
         objects = self.processor.pipe.track_counts["anterior"]
-        return (
+        line = (
             f"{fps:.1f} frames/s, {objects} objects, {s.labels} labels ({s.removed} removed), "
             f"{self.dropped()} dropped"
         )
+        learning = self.processor.pipe.learning
+        if learning is not None:
+            st = learning.learner.stats
+            line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+        return line
 
     def dropped(self) -> int:
         return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late
@@ -258,13 +279,20 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     sources = _open_sources(cfg)
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
+    learning: LearningStage | None = None
     try:
         audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
             log.info("%s camera: %s", name, src.describe(), extra={"CAMERA": name})
-        daemon = LiveDaemon(cfg, sources, audit, events, notifier)
+        if cfg.learn.enabled:
+            # Live always continues from the checkpoint: a restart must not forget.
+            learning = LearningStage(
+                cfg.learn, state_dir, cfg.cameras.fps, resume=True, deterministic=False
+            )
+            log.info("learner process %d started", learning.learner.pid)
+        daemon = LiveDaemon(cfg, sources, audit, events, notifier, learning)
         stop = threading.Event()
         with _stop_on_signals(stop) as signals:
             daemon.run(stop)

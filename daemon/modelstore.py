@@ -50,6 +50,12 @@ def write_atomic(path: Path, data: bytes) -> None:
         os.close(dir_fd)
 
 
+def remove_stale_temporaries(folder: Path) -> None:
+    """Half-written files of a process that was killed mid-write (they never replaced anything)."""
+    for p in Path(folder).glob(".*.tmp*"):
+        p.unlink(missing_ok=True)
+
+
 class ModelStore:
     def __init__(self, root: Path) -> None:
         self.root = Path(root)

@@ -20,7 +20,7 @@ from torch import nn
 from daemon.config import LearnConfig
 from daemon.export import parity, to_onnx
 from daemon.memory import TrainingMemory
-from daemon.modelstore import Manifest, ModelStore, write_atomic
+from daemon.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
 from daemon.net import build_net, to_nchw
 
 log = logging.getLogger("vegbot.learn")
@@ -54,6 +54,9 @@ class Trainer:
         self.version = 0
         self.state_dir = Path(state_dir)
         self.store = ModelStore(self.state_dir / "models")
+        # Only one learner runs per state directory, so any temporary file here is a leftover.
+        remove_stale_temporaries(self.state_dir)
+        remove_stale_temporaries(self.store.root)
         self.probe: np.ndarray | None = None  # fixed after the first labels, for parity checks
 
     def add(self, frame: int, removed: bool, crops: np.ndarray) -> None:

@@ -32,7 +32,7 @@ from tests.notify_listener import NotifyListener
 REPO = Path(__file__).resolve().parents[1]
 STATUS = re.compile(
     r"^(?:stopping: )?(\d+\.\d) frames/s, (\d+) objects, (\d+) labels \((\d+) removed\), "
-    r"(\d+) dropped$"
+    r"(\d+) dropped; learner step (\d+) \((\d+) skipped\), model (\d+)$"
 )
 
 
@@ -126,7 +126,12 @@ def test_lifecycle_ready_watchdog_status_stop(clip: Path, tmp_path: Path, listen
     assert [(r[0], bool(r[1]), r[2], r[3]) for r in rows] == [
         (e["track"], e["removed"], e["frame"], e["posterior_track"]) for e in labels
     ]
-    assert all(r[4] is not None and r[5:] == (None, None, None) for r in rows)
+    assert all(r[4] is not None and r[7] is None for r in rows)  # no jet fires in observe mode
+    # A prediction is recorded with the model that made it, or neither before the first model.
+    assert all((r[5] is None) == (r[6] is None) for r in rows)
+    assert all(r[5] is None or 0.0 <= r[5] <= 1.0 for r in rows)
+    steps = [int(m.group(6)) for s in statuses if (m := STATUS.match(s))]
+    assert max(steps) > 0  # the learner process trained while the cameras ran
     assert f"{len(labels)} labels" in err  # the summary line on the log (stderr here)
 
 

@@ -107,12 +107,20 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "demo",
-        help="simulate a belt, run the pipeline on it, print the scores",
-        description="Needs no hardware and no arguments.",
+        help="simulate a belt, watch and learn from it, print the scores and a learning curve",
+        description="Simulate a belt with a worker removing one kind, run the whole pipeline "
+        "on it (detection, tracking, labels, online learning, predictions), print Table I, "
+        "the labels and Table II over the second half, and write the learning curve. Needs "
+        "no hardware and no arguments.",
     )
     p.add_argument("--minutes", type=float, default=2.0)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--keep", help="keep the footage and events in this folder")
+    p.add_argument(
+        "--curve",
+        default="vegbot-demo-curve.png",
+        help="where to write the learning curve (default: ./vegbot-demo-curve.png)",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -228,9 +236,10 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from daemon.curves import write_curve
     from daemon.events import read_events
     from daemon.replay import run_replay
-    from daemon.score import score
+    from daemon.score import object_records, score
     from daemon.sim.scenario import SimOptions, simulate
     from daemon.truth import load_truth
 
@@ -243,10 +252,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print("Watching it with both cameras ...")
         cfg = load_config(folder / "scene.toml")
         events = folder / "events.jsonl"
-        summary = run_replay(cfg, events, progress=sys.stderr.isatty())
+        after = args.minutes / 2
+        summary = run_replay(cfg, events, progress=sys.stderr.isatty(), after_minute=after)
         print("\n".join("  " + line for line in summary.lines()))
-        result = score(load_truth(folder / "truth.json"), read_events(events))
+        truth, stream = load_truth(folder / "truth.json"), read_events(events)
+        result = score(truth, stream, after_minute=after)
         print("\n".join(result.lines()))
+        curve = write_curve(
+            {"learner": object_records(truth, stream)},
+            args.curve,
+            f"vegbot demo: {args.minutes:g} min, seed {args.seed}, worker removes kind 1",
+            window_s=20.0,
+            metric="accuracy",
+        )
+        print(f"Learning curve (moving accuracy against the worker): {curve}")
         if args.keep:
             print(f"Footage, truth and events are in {folder}")
     return 0

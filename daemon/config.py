@@ -101,6 +101,9 @@ class LearnConfig:
     memory_per_class: int = 2000
     recent_fraction: float = 0.5  # share of a batch from the iota buffer when memory is on
     augment: bool = True  # random flips: produce has no up or left
+    # Served models carry a bias shift that turns the balanced batches' odds into the belt's
+    # (Bayes' rule), so threshold 0.5 means "more likely removed than not" on this belt.
+    calibrate: bool = True
     min_crops: int = 3  # a track needs this many crops for a prediction
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
@@ -307,6 +310,7 @@ def _learn(t: Table) -> LearnConfig:
                                   maxval=1_000_000),
         recent_fraction=t.getfloat("recent_fraction", d.recent_fraction, minval=0.0, maxval=1.0),
         augment=t.getbool("augment", d.augment),
+        calibrate=t.getbool("calibrate", d.calibrate),
         min_crops=t.getint("min_crops", d.min_crops, minval=1, maxval=1000),
         threshold=t.getfloat("threshold", d.threshold, above=0.0, maxval=1.0),
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,

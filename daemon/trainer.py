@@ -7,9 +7,12 @@ weights — replay is deterministic."""
 
 from __future__ import annotations
 
+import copy
 import io
 import logging
+import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,12 +24,13 @@ from daemon.config import LearnConfig
 from daemon.export import parity, to_onnx
 from daemon.memory import TrainingMemory
 from daemon.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
-from daemon.net import build_net, to_nchw
+from daemon.net import ProduceNet, build_net, to_nchw
 
 log = logging.getLogger("vegbot.learn")
 
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_FORMAT = 1
+PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
 
 
 @dataclass
@@ -58,9 +62,13 @@ class Trainer:
         remove_stale_temporaries(self.state_dir)
         remove_stale_temporaries(self.store.root)
         self.probe: np.ndarray | None = None  # fixed after the first labels, for parity checks
+        # Class mixes for calibration: the labels as the belt brings them, the batches as drawn.
+        self.label_mix: deque[bool] = deque(maxlen=PRIOR_WINDOW)
+        self.batch_mix: deque[float] = deque(maxlen=PRIOR_WINDOW)
 
     def add(self, frame: int, removed: bool, crops: np.ndarray) -> None:
         self.memory.add(frame, removed, crops)
+        self.label_mix.append(removed)
         if self.probe is None:
             self.probe = to_nchw(crops[:4])
 
@@ -76,6 +84,7 @@ class Trainer:
             x = self._flip(x)
         x = x.contiguous(memory_format=torch.channels_last)
         y = torch.from_numpy(labels)
+        self.batch_mix.append(float(labels.mean()))
         self.net.train()
         self.optimiser.zero_grad(set_to_none=True)
         loss = self.loss_fn(self.net(x), y)
@@ -92,14 +101,32 @@ class Trainer:
         x = torch.where(h[:, None, None, None], x.flip(3), x)
         return torch.where(v[:, None, None, None], x.flip(2), x)
 
+    def prior_shift(self) -> float:
+        """What to add to the removed logit so p_remove is a probability for the belt's class
+        mix rather than for the balanced batches it was trained on (Bayes' rule: the odds scale
+        with the prior odds). 0 until both mixes are measured."""
+        if not self.cfg.calibrate or len(self.label_mix) < 20 or not self.batch_mix:
+            return 0.0
+        belt = sum(self.label_mix) / len(self.label_mix)
+        trained = sum(self.batch_mix) / len(self.batch_mix)
+        return _logit(belt) - _logit(trained)
+
+    def exportable(self) -> ProduceNet:
+        """The net as it is served: a copy with the prior shift folded into its last bias."""
+        net = copy.deepcopy(self.net)
+        with torch.no_grad():
+            net.classifier[-1].bias[1] += self.prior_shift()
+        return net
+
     def export(self) -> Manifest:
         """Publish the current weights as the next model version."""
         t0 = time.perf_counter()
-        model = to_onnx(self.net, self.cfg.input_size)
+        net = self.exportable()
+        model = to_onnx(net, self.cfg.input_size)
         probe = self.probe if self.probe is not None else np.zeros(
             (1, 3, self.cfg.input_size, self.cfg.input_size), np.float32
         )
-        diff = parity(self.net, model, probe)
+        diff = parity(net, model, probe)
         if not diff < 1e-3:
             raise RuntimeError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
         self.version += 1
@@ -130,6 +157,8 @@ class Trainer:
                 "torch_rng": torch.get_rng_state(),
                 "memory": self.memory.state(),
                 "probe": self.probe,
+                "label_mix": list(self.label_mix),
+                "batch_mix": list(self.batch_mix),
                 "shape": self._shape(),
             },
             buf,
@@ -163,4 +192,11 @@ class Trainer:
         torch.set_rng_state(ck["torch_rng"])
         self.memory.restore(ck["memory"])
         self.probe = ck["probe"]
+        self.label_mix.extend(ck["label_mix"])
+        self.batch_mix.extend(ck["batch_mix"])
         return True
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, 0.01), 0.99)
+    return math.log(p / (1 - p))

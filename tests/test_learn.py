@@ -236,3 +236,26 @@ def test_kill_9_during_a_checkpoint_write_leaves_the_previous_one(tmp_path: Path
     assert resumed.step_count >= completed
     assert len(resumed.memory.classes[0]) + len(resumed.memory.classes[1]) == 3200
     assert not list(state.glob(".checkpoint.pt.tmp*"))  # the leftover is cleared on start
+
+
+def test_served_model_is_calibrated_to_the_belts_class_mix(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    trainer = Trainer(small_cfg(memory_per_class=500, recent_fraction=0.0), tmp_path)
+    for f in range(100):  # 10 % removed on the belt; the batches are drawn half and half
+        trainer.add(f, f % 10 == 0, produce(rng, 4, f % 10 == 0))
+    for _ in range(20):
+        trainer.step(100)
+    assert trainer.prior_shift() == pytest.approx(np.log(0.1 / 0.9) - 0.0, abs=0.3)
+    crops = produce(rng, 8, False)
+    x = torch.from_numpy(to_nchw(crops))
+    trainer.net.eval()
+    with torch.no_grad():
+        raw = trainer.net(x)
+        served = trainer.exportable()(x)
+    # Only the removed logit moves, by exactly the shift.
+    assert torch.allclose(served[:, 0], raw[:, 0])
+    assert torch.allclose(served[:, 1] - raw[:, 1], torch.full((8,), trainer.prior_shift()))
+    off = Trainer(small_cfg(calibrate=False), tmp_path / "off")
+    off.add(0, True, crops)
+    off.step(0)
+    assert off.prior_shift() == 0.0

@@ -85,9 +85,9 @@ class LearnConfig:
     enabled: bool = True
     input_size: int = 48  # crops are resized to this square before the net
     kernel: int = 3  # convolution kernel side; 5 (the paper's) costs twice as much here
-    conv1: int = 16
-    conv2: int = 32
-    fc: int = 128
+    conv1: int = 8
+    conv2: int = 16
+    fc: int = 64
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from daemon.config import LearnConfig
-from daemon.errors import VegbotError
+from daemon.errors import EX_DATAERR, VegbotError
 
 log = logging.getLogger("vegbot.learn")
 
@@ -40,7 +40,7 @@ STOP_TIMEOUT_S = 60.0
 
 
 class LearnerError(VegbotError):
-    pass
+    exit_code = EX_DATAERR  # what stops a learner from starting is its state: a bad checkpoint
 
 
 @dataclass
@@ -55,17 +55,28 @@ class LearnerStats:
     waited_s: float = 0.0  # replay: time the main process spent waiting for the child
 
 
-def _child_main(cfg: LearnConfig, state_dir: str, resume: bool, inbox: Any, outbox: Any) -> None:
+def _child_main(
+    cfg: LearnConfig, state_dir: str, resume: bool, live: bool, inbox: Any, outbox: Any
+) -> None:
     # Ctrl-C reaches the whole process group and systemd signals the whole cgroup: the parent
     # decides when the learner stops, after it has written its checkpoint.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     parent = os.getppid()
     try:
-        from daemon.trainer import Trainer
+        from daemon.trainer import CheckpointError, ExportError, Trainer
 
         trainer = Trainer(cfg, Path(state_dir))
-        resumed = trainer.load_checkpoint() if resume else False
+        resumed = False
+        try:
+            resumed = trainer.load_checkpoint() if resume else False
+        except CheckpointError as e:
+            if not live:
+                raise
+            # Live, the daemon must keep working: start afresh, keep the old file for a person.
+            aside = trainer.set_aside_checkpoint()
+            outbox.put(("warning", f"{e}; set aside as {aside.name}, learning starts afresh"))
+            trainer = Trainer(cfg, Path(state_dir))
         outbox.put(("ready", trainer.step_count, trainer.version, resumed))
         while True:
             try:
@@ -83,7 +94,11 @@ def _child_main(cfg: LearnConfig, state_dir: str, resume: bool, inbox: Any, outb
                             r.seconds if r else 0.0))
             elif kind == "export":
                 t0 = time.perf_counter()
-                m = trainer.export()
+                try:
+                    m = trainer.export(msg[1])
+                except ExportError as e:
+                    outbox.put(("export_failed", msg[1], str(e)))
+                    continue
                 outbox.put(("published", m.version, m.step, m.parity, time.perf_counter() - t0))
             elif kind == "checkpoint":
                 trainer.save_checkpoint()
@@ -114,7 +129,7 @@ class LearnerProcess:
         self._outbox = ctx.Queue()
         self._proc = ctx.Process(
             target=_child_main,
-            args=(cfg, str(state_dir), resume, self._inbox, self._outbox),
+            args=(cfg, str(state_dir), resume, not deterministic, self._inbox, self._outbox),
             name="vegbot-learner",
             daemon=True,
         )
@@ -124,11 +139,16 @@ class LearnerProcess:
         self._last_export = (0, 0.0)  # (step, belt time) of the last scheduled export
         self._exports: list[tuple[int, int]] = []  # (version, scheduled step) in order
         self.published: dict[int, int] = {}  # version -> step, as the child reports them
+        self.failed: set[int] = set()  # exports the child refused to publish
         self.error: str | None = None
         self.alive = True
         msg = self._get(START_TIMEOUT_S)
+        while msg[0] == "warning":
+            log.error("learner: %s", msg[1])
+            msg = self._get(START_TIMEOUT_S)
         if msg[0] != "ready":
-            raise LearnerError(f"learner process did not start: {msg}")
+            self._proc.join(timeout=10)
+            raise LearnerError(f"learner: {msg[1] if len(msg) > 1 else msg}")
         _, step, version, resumed = msg
         self.stats.scheduled = self.stats.done = step
         self._next_version = version + 1
@@ -169,9 +189,9 @@ class LearnerProcess:
         if (self.stats.scheduled - step >= self.cfg.export_every_steps
                 or t - at >= self.cfg.export_every_s):
             self._exports.append((self._next_version, self.stats.scheduled))
+            self._send(("export", self._next_version))
             self._next_version += 1
             self._last_export = (self.stats.scheduled, t)
-            self._send(("export",))
         if self.stats.scheduled % self.cfg.checkpoint_every_steps == 0:
             self._send(("checkpoint",))
 
@@ -179,12 +199,13 @@ class LearnerProcess:
         """Replay: the model that serves a prediction made now (0: none yet), waiting for the
         child to publish it if need be."""
         due = [v for v, s in self._exports if s + self.cfg.handoff_steps <= self.stats.scheduled]
-        if not due:
-            return 0
-        version = due[-1]
-        if version not in self.published:
-            self._wait(lambda: version in self.published or not self.alive)
-        return version if version in self.published else 0
+        for version in reversed(due):
+            if version not in self.published and version not in self.failed:
+                self._wait(lambda v=version: v in self.published or v in self.failed
+                           or not self.alive)
+            if version in self.published:
+                return version
+        return 0
 
     # -- talking to the child ---------------------------------------------------------------
 
@@ -234,6 +255,10 @@ class LearnerProcess:
                 version, step, parity, 1000 * seconds,
                 extra={"MODEL_VERSION": version, "PARITY": f"{parity:.3g}"},
             )
+        elif kind == "export_failed":
+            self.failed.add(msg[1])
+            log.error("model %d not published, the previous one keeps serving: %s",
+                      msg[1], msg[2], extra={"MODEL_VERSION": msg[1]})
         elif kind == "checkpointed":
             self.stats.checkpoints += 1
         elif kind == "error":

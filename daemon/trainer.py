@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from daemon.config import LearnConfig
+from daemon.errors import DataError
 from daemon.export import parity, to_onnx
 from daemon.memory import TrainingMemory
 from daemon.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
@@ -31,6 +32,14 @@ log = logging.getLogger("vegbot.learn")
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_FORMAT = 1
 PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
+
+
+class ExportError(Exception):
+    """An export that must not be served (ONNX Runtime disagrees with torch)."""
+
+
+class CheckpointError(DataError):
+    """A checkpoint that cannot be resumed: unreadable, or for another net."""
 
 
 @dataclass
@@ -118,8 +127,9 @@ class Trainer:
             net.classifier[-1].bias[1] += self.prior_shift()
         return net
 
-    def export(self) -> Manifest:
-        """Publish the current weights as the next model version."""
+    def export(self, version: int | None = None) -> Manifest:
+        """Publish the current weights as `version` (default: the next one). The schedule in the
+        main process numbers exports, so a failed one leaves a gap rather than a reused number."""
         t0 = time.perf_counter()
         net = self.exportable()
         model = to_onnx(net, self.cfg.input_size)
@@ -128,8 +138,8 @@ class Trainer:
         )
         diff = parity(net, model, probe)
         if not diff < 1e-3:
-            raise RuntimeError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
-        self.version += 1
+            raise ExportError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
+        self.version = self.version + 1 if version is None else version
         manifest = self.store.publish(self.version, self.step_count, model, diff)
         log.info(
             "model %d published at step %d: %d bytes, parity %.2g, %.0f ms",
@@ -137,6 +147,13 @@ class Trainer:
             extra={"MODEL_VERSION": self.version, "PARITY": f"{diff:.3g}"},
         )
         return manifest
+
+    def set_aside_checkpoint(self) -> Path:
+        """Move an unusable checkpoint out of the way, kept for a person to look at."""
+        path = self.state_dir / CHECKPOINT
+        aside = path.with_name(f"{CHECKPOINT}.bad-{time.strftime('%Y%m%dT%H%M%S')}")
+        path.rename(aside)
+        return aside
 
     def _shape(self) -> tuple[int, ...]:
         c = self.cfg
@@ -175,10 +192,10 @@ class Trainer:
         try:
             ck = torch.load(path, weights_only=False)
         except Exception as e:  # torch raises many kinds for a damaged file
-            raise RuntimeError(f"{path}: unreadable checkpoint: {e}") from None
+            raise CheckpointError(f"{path}: unreadable checkpoint: {e}") from None
         shape = self._shape()
         if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck["shape"]) != shape:
-            raise RuntimeError(
+            raise CheckpointError(
                 f"{path}: checkpoint is for a net of shape {tuple(ck.get('shape', ()))}, "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc)"
             )

@@ -139,3 +139,31 @@ def test_detect_writes_annotated_video_and_events(tmp_path, sim_minute):
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 1800
     tracks = {line.split('"track":')[1].rstrip("}") for line in ev.read_text().splitlines()}
     assert 50 <= len(tracks) <= 90
+
+
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        ("kernel = 4", "learn.kernel: 4 must be odd"),
+        ("lr = 0.0", "learn.lr"),
+        ("buffer_frames = 0", "learn.buffer_frames"),
+        ("bufer_frames = 100", "learn.bufer_frames: unknown key"),
+    ],
+)
+def test_bad_learn_keys(tmp_path, sim_minute, table, needle):
+    bad = tmp_path / "scene.toml"
+    bad.write_text((sim_minute / "scene.toml").read_text() + f"\n[learn]\n{table}\n")
+    one_line_error(vegbot("check-config", str(bad)), 78, needle)
+
+
+def test_resume_needs_a_state_dir_and_a_readable_checkpoint(tmp_path, sim_minute):
+    one_line_error(
+        vegbot("replay", "--config", str(sim_minute / "scene.toml"), "--resume"), 78, "--state-dir"
+    )
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "checkpoint.pt").write_bytes(b"\x80\x02garbage")
+    r = vegbot("replay", "--config", str(sim_minute / "scene.toml"), "--quiet",
+               "--state-dir", str(state), "--resume")
+    one_line_error(r, 65, "checkpoint.pt: unreadable checkpoint")
+    assert (state / "checkpoint.pt").read_bytes() == b"\x80\x02garbage"  # nothing lost

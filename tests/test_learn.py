@@ -15,7 +15,7 @@ from daemon.infer import Predictor
 from daemon.memory import TrainingMemory
 from daemon.modelstore import ModelStore
 from daemon.net import to_nchw
-from daemon.trainer import Trainer
+from daemon.trainer import CheckpointError, Trainer
 
 SIZE = 32
 
@@ -181,7 +181,7 @@ def test_resume_continues_exactly_where_it_stopped(tmp_path: Path) -> None:
 def test_a_checkpoint_for_another_net_is_refused(tmp_path: Path) -> None:
     trained(tmp_path).save_checkpoint()
     other = Trainer(replace(small_cfg(), conv1=12), tmp_path)
-    with pytest.raises(RuntimeError, match="conv1"):
+    with pytest.raises(CheckpointError, match="conv1"):
         other.load_checkpoint()
 
 
@@ -191,7 +191,7 @@ from dataclasses import replace
 from pathlib import Path
 import numpy as np
 from daemon.config import LearnConfig
-from daemon.trainer import Trainer
+from daemon.trainer import CheckpointError, Trainer
 
 cfg = replace(LearnConfig(), input_size=32, conv1=8, conv2=16, fc=32, memory_per_class=20000)
 trainer = Trainer(cfg, Path(sys.argv[1]))
@@ -259,3 +259,18 @@ def test_served_model_is_calibrated_to_the_belts_class_mix(tmp_path: Path) -> No
     off.add(0, True, crops)
     off.step(0)
     assert off.prior_shift() == 0.0
+
+
+def test_live_learner_sets_a_bad_checkpoint_aside_and_starts_afresh(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from daemon.learner_proc import LearnerProcess
+
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with caplog.at_level(logging.ERROR, logger="vegbot.learn"):
+        learner = LearnerProcess(small_cfg(), tmp_path, 30.0, resume=True, deterministic=False)
+        learner.close()
+    aside = list(tmp_path.glob("checkpoint.pt.bad-*"))
+    assert len(aside) == 1 and aside[0].read_bytes() == b"not a checkpoint"
+    assert any("learning starts afresh" in r.getMessage() for r in caplog.records)
+    assert (tmp_path / "checkpoint.pt").exists()  # the fresh learner's own, written at close

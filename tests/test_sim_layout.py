@@ -152,10 +152,11 @@ def test_lighting_drifts_flickers_and_jumps_independently_per_camera():
 
 
 def test_options_are_validated():
-    with pytest.raises(ValueError, match="bruise"):
-        plan(SimOptions(task=0))
-    with pytest.raises(ValueError, match="1..7"):
+    plan(SimOptions(task=0, minutes=0.1))  # the bruise task
+    with pytest.raises(ValueError, match="bruised objects.*1..7"):
         plan(SimOptions(task=8))
+    with pytest.raises(ValueError, match="1..7"):
+        plan(SimOptions(task=-1))
     with pytest.raises(ValueError, match="minutes"):
         plan(SimOptions(minutes=0))
     with pytest.raises(ValueError, match="worker_error"):

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from daemon.sim.bruise import Bruise, apply_bruise, bruise_cover
 from daemon.sim.sprites import Finish, FloatImage, Sprite, finish_sprite, polygon_mask, smooth_noise
 
 KIND_NAMES: dict[int, str] = {
@@ -40,6 +41,7 @@ class Look:
     angle: float  # radians, orientation of the object's long axis in the image
     tint: tuple[float, float, float]  # per-channel colour multipliers
     seed: int  # shape wobble and texture noise
+    bruise: Bruise | None = None  # the bruise task's defect; never on a body's shape
 
 
 def random_look(kind: int, rng: np.random.Generator) -> Look:
@@ -122,9 +124,23 @@ def make_shape(look: Look, px_per_cm: float) -> Shape:
 
 
 def make_sprite(look: Look, px_per_cm: float) -> Sprite:
-    frame, mask, (_, albedo_fn, finish) = _draw(look, px_per_cm)
+    frame, mask, (outline, albedo_fn, finish) = _draw(look, px_per_cm)
     albedo = albedo_fn(frame, mask) * np.asarray(look.tint, np.float32)
-    return finish_sprite(mask, np.clip(albedo, 0, 255).astype(np.float32), finish)
+    albedo = np.clip(albedo, 0, 255).astype(np.float32)
+    if look.bruise is None:
+        return finish_sprite(mask, albedo, finish)
+    alpha, depth = bruise_cover(look.bruise, outline, mask, frame.u, frame.v)
+    # Bruised skin is matte: the highlight mostly goes where the bruise is.
+    return finish_sprite(mask, apply_bruise(albedo, alpha, depth), finish,
+                         gloss_map=1.0 - 0.8 * alpha)
+
+
+def bruise_map(look: Look, px_per_cm: float) -> tuple[FloatImage, FloatImage]:
+    """(bruise coverage, body mask) on the drawing canvas; coverage is all 0 without a bruise."""
+    frame, mask, (outline, _, _) = _draw(look, px_per_cm)
+    if look.bruise is None:
+        return np.zeros_like(mask), mask
+    return bruise_cover(look.bruise, outline, mask, frame.u, frame.v)[0], mask
 
 
 def _colour(bgr: tuple[float, float, float], size: int) -> FloatImage:

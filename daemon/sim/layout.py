@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,6 +31,8 @@ _ROUND_KINDS = (1, 2, 5, 7)  # tomato, orange, plum, pepper: the ones that roll
 @functools.lru_cache(maxsize=4096)
 def shape_for(look: Look, px_per_cm: float) -> Shape:
     """Bodies are pure functions of their look, small, and asked for repeatedly while spacing."""
+    if look.bruise is not None:  # a bruise is skin deep: the same body as without it
+        return shape_for(replace(look, bruise=None), px_per_cm)
     return make_shape(look, px_per_cm)
 
 

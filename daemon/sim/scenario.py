@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,16 +20,17 @@ import numpy as np
 from daemon.sim import faults as camfaults
 from daemon.sim import lighting
 from daemon.sim.belt import BeltStrip
+from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.layout import Placed, lay_out
 from daemon.sim.render import CameraRenderer, Scene
 from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
 from daemon.sim.truth import Track, scene_toml, write_text_atomic, write_truth
-from daemon.sim.worker import Outcome, decide
+from daemon.sim.worker import BRUISE_TASK, Outcome, decide
 
 # Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).
-_LAYOUT, _WORKER, _SPEED, _BELT = 1, 2, 3, 4
+_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES = 1, 2, 3, 4, 5
 _LIGHT = {"anterior": 10, "posterior": 11}
 _FAULTS = {"anterior": 20, "posterior": 21}
 _CAMERA = {"anterior": 30, "posterior": 31}
@@ -39,7 +40,7 @@ _CAMERA = {"anterior": 30, "posterior": 31}
 class SimOptions:
     minutes: float = 3.0
     seed: int = 0
-    task: int = 1  # kind 1..7 the worker removes; 0 (bruises) is reserved
+    task: int = 1  # kind 1..7 the worker removes, or 0: bruised objects (of any kind)
     lighting: bool = False  # slow drift + flicker + occasional exposure jumps
     speed_changes: bool = False  # piecewise belt speed 30-70 cm/s + full stops of 2-8 s
     touching: bool = False  # many objects arrive in touching pairs/triples
@@ -55,7 +56,7 @@ class SimSummary:
     frames: int  # clock ticks per camera (minutes * 60 * fps)
     seconds: float  # wall time taken
     frames_written: dict[str, int] = field(default_factory=dict)  # per camera, after drops
-    targets: int = 0  # objects of the task's kind
+    targets: int = 0  # objects the task wants removed (of its kind, or bruised)
     nudged: int = 0
     belt_seconds: float = 0.0  # simulated duration
 
@@ -65,10 +66,8 @@ class SimSummary:
 
 
 def validate(opts: SimOptions) -> None:
-    if opts.task == 0:
-        raise ValueError("task 0 (bruise task) is not implemented yet; use a kind 1..7")
-    if opts.task not in KIND_NAMES:
-        raise ValueError(f"task must be a kind 1..7, got {opts.task}")
+    if opts.task != BRUISE_TASK and opts.task not in KIND_NAMES:
+        raise ValueError(f"task must be 0 (bruised objects) or a kind 1..7, got {opts.task}")
     if not (opts.minutes > 0 and math.isfinite(opts.minutes)):
         raise ValueError(f"minutes must be > 0, got {opts.minutes}")
     if not (opts.fps > 0 and math.isfinite(opts.fps)):
@@ -104,12 +103,24 @@ def plan(opts: SimOptions, geometry: Geometry | None = None) -> _Plan:
         belt = constant_belt(ticks, opts.fps, g.speed_cm_s)
     travel_px = belt.travel_px(g.px_per_cm)
     objects = lay_out(g, int(travel_px[-1]), _rng(opts.seed, _LAYOUT), opts.touching)
+    if opts.task == BRUISE_TASK:
+        objects = _bruised(objects, _rng(opts.seed, _BRUISES))
     outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER))
     gains = {cam: lighting.varying(ticks, opts.fps, _rng(opts.seed, _LIGHT[cam]))
              if opts.lighting else lighting.steady(ticks) for cam in CAMERAS}
     faults = {cam: camfaults.random_faults(ticks, opts.fps, g.height, _rng(opts.seed, _FAULTS[cam]))
               if opts.dropped_frames else camfaults.no_faults() for cam in CAMERAS}
     return _Plan(g, belt, travel_px, objects, outcomes, gains, faults)
+
+
+def _bruised(objects: list[Placed], rng: np.random.Generator) -> list[Placed]:
+    """Bruises for the bruise task, drawn after layout from their own stream: the same produce
+    arrives in the same places as in any other task, some of it now bruised."""
+    out = []
+    for o in objects:
+        bruise = random_bruise(rng)
+        out.append(o if bruise is None else replace(o, look=replace(o.look, bruise=bruise)))
+    return out
 
 
 def _writer(path: Path, fps: float, g: Geometry) -> cv2.VideoWriter:
@@ -183,6 +194,8 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
             "removed": out.removed,
             "frames": track.frames,
             "kind_name": KIND_NAMES[o.look.kind],
+            "bruised": o.look.bruise is not None,
+            "bruise_area": round(o.look.bruise.area, 4) if o.look.bruise is not None else None,
             "nudged": out.nudge is not None,
             "nudge_cause": out.nudge.cause if out.nudge is not None else None,
             "touching_group": o.group,

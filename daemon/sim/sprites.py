@@ -64,8 +64,10 @@ def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], sigma: float)
     return noise / std if std > 0 else noise
 
 
-def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish) -> Sprite:
-    """Shade a flat albedo as a dome, add gloss and a shadow, and crop to the visible pixels."""
+def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish,
+                  gloss_map: FloatImage | None = None) -> Sprite:
+    """Shade a flat albedo as a dome, add gloss (scaled per pixel by gloss_map, if given) and a
+    shadow, and crop to the visible pixels."""
     solid = mask > 0.5
     dist = cv2.distanceTransform(solid.astype(np.uint8), cv2.DIST_L2, 5)
     half = max(float(dist.max()), 1.0)
@@ -80,6 +82,8 @@ def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish) -> Sprit
     lambert = np.clip(normal @ _LIGHT, 0.0, 1.0)
     shade = finish.ambient + (1.0 - finish.ambient) * lambert
     spec = finish.gloss * np.clip(normal @ _HALF, 0.0, 1.0) ** finish.shininess
+    if gloss_map is not None:
+        spec = spec * gloss_map
     colour = albedo * shade[..., None] + 255.0 * spec[..., None]
     colour = np.clip(colour, 0.0, 255.0)
 

@@ -1,4 +1,5 @@
-"""The human in the picking area: removes the task's kind, errs sometimes, and nudges produce.
+"""The human in the picking area: removes the task's kind (or, in the bruise task, bruised
+produce), errs sometimes, and nudges produce.
 
 Decisions are made for every object up front (from its own random stream), and take effect when
 the object passes the worker's position between the two views; neither camera sees the act.
@@ -15,6 +16,7 @@ from daemon.sim.geometry import Geometry
 from daemon.sim.kinds import Look, rotated
 from daemon.sim.layout import Placed, circle
 
+BRUISE_TASK = 0  # the task number that means "remove bruised objects, of any kind"
 NUDGE_RATE = 0.03  # of kept objects, moved by the worker's hand in passing
 JOSTLE_RATE = 0.3  # a touching neighbour of a removed object is disturbed
 _EDGE_MARGIN_PX = 6
@@ -35,11 +37,17 @@ class Outcome:
     nudge: Nudge | None
 
 
+def is_target(look: Look, task: int) -> bool:
+    if task == BRUISE_TASK:
+        return look.bruise is not None
+    return look.kind == task
+
+
 def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geometry,
            rng: np.random.Generator) -> dict[int, Outcome]:
     removed: dict[int, bool] = {}
     for o in objects:
-        target = o.look.kind == task
+        target = is_target(o.look, task)
         # Misses a target at worker_error; takes a non-target at half that rate.
         draw = rng.random()
         removed[o.id] = draw >= worker_error if target else draw < worker_error / 2
@@ -63,7 +71,7 @@ def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geom
                 nudge = _try_nudge(o, "nudge", (0.3, 1.5), mates, where, geometry, rng)
             if nudge is not None:
                 where[o.id] = _circle(o, nudge.look, nudge.dx, nudge.dy, geometry)
-        outcomes[o.id] = Outcome(o.look.kind == task, removed[o.id], nudge)
+        outcomes[o.id] = Outcome(is_target(o.look, task), removed[o.id], nudge)
     return outcomes
 
 

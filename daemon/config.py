@@ -104,6 +104,8 @@ class LearnConfig:
     # Served models carry a bias shift that turns the balanced batches' odds into the belt's
     # (Bayes' rule), so threshold 0.5 means "more likely removed than not" on this belt.
     calibrate: bool = True
+    # Serve an exponential moving average of the weights (0: serve the weights themselves).
+    average_decay: float = 0.99
     min_crops: int = 3  # a track needs this many crops for a prediction
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
@@ -311,6 +313,7 @@ def _learn(t: Table) -> LearnConfig:
         recent_fraction=t.getfloat("recent_fraction", d.recent_fraction, minval=0.0, maxval=1.0),
         augment=t.getbool("augment", d.augment),
         calibrate=t.getbool("calibrate", d.calibrate),
+        average_decay=t.getfloat("average_decay", d.average_decay, minval=0.0, maxval=0.9999),
         min_crops=t.getint("min_crops", d.min_crops, minval=1, maxval=1000),
         threshold=t.getfloat("threshold", d.threshold, above=0.0, maxval=1.0),
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,

@@ -61,6 +61,10 @@ class Trainer:
             self.net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps, weight_decay=cfg.l2
         )
         self.loss_fn = nn.CrossEntropyLoss()
+        # The served weights are an exponential moving average of the trained ones: a few
+        # mislabelled objects (the worker errs about 1 time in 100) sit in the iota buffer for
+        # 20 steps and pull the raw weights towards their mistake; the average barely moves.
+        self.average = copy.deepcopy(self.net) if cfg.average_decay > 0 else None
         self.memory = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
         self.rng = np.random.default_rng(cfg.seed)
         self.step_count = 0
@@ -99,6 +103,7 @@ class Trainer:
         loss = self.loss_fn(self.net(x), y)
         loss.backward()
         self.optimiser.step()
+        self._update_average()
         self.step_count += 1
         return StepResult(self.step_count, loss.item(), time.perf_counter() - t0)
 
@@ -120,9 +125,22 @@ class Trainer:
         trained = sum(self.batch_mix) / len(self.batch_mix)
         return _logit(belt) - _logit(trained)
 
+    def _update_average(self) -> None:
+        if self.average is None:
+            return
+        # Early on the average would remember the random start: use 1/(n+1) until that is
+        # smaller than 1 - decay.
+        d = min(self.cfg.average_decay, (1 + self.step_count) / (10 + self.step_count))
+        with torch.no_grad():
+            for a, w in zip(self.average.parameters(), self.net.parameters(), strict=True):
+                a.lerp_(w, 1.0 - d)
+            for a, w in zip(self.average.buffers(), self.net.buffers(), strict=True):
+                a.copy_(w)  # BatchNorm statistics are averages already
+
     def exportable(self) -> ProduceNet:
-        """The net as it is served: a copy with the prior shift folded into its last bias."""
-        net = copy.deepcopy(self.net)
+        """The net as it is served: the weight average (or the weights), with the prior shift
+        folded into its last bias."""
+        net = copy.deepcopy(self.average if self.average is not None else self.net)
         with torch.no_grad():
             net.classifier[-1].bias[1] += self.prior_shift()
         return net
@@ -167,6 +185,7 @@ class Trainer:
             {
                 "format": CHECKPOINT_FORMAT,
                 "net": self.net.state_dict(),
+                "average": None if self.average is None else self.average.state_dict(),
                 "optimiser": self.optimiser.state_dict(),
                 "step": self.step_count,
                 "version": self.version,
@@ -200,6 +219,8 @@ class Trainer:
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc)"
             )
         self.net.load_state_dict(ck["net"])
+        if self.average is not None:
+            self.average.load_state_dict(ck["average"] or ck["net"])
         self.optimiser.load_state_dict(ck["optimiser"])
         self.step_count = int(ck["step"])
         # Models exported after this checkpoint keep their numbers: versions only go up.

@@ -109,9 +109,9 @@ def test_export_matches_torch_and_serves(tmp_path: Path) -> None:
     assert manifest.version == 1 and manifest.step == 5
     assert manifest.parity < 1e-4
     crops = produce(np.random.default_rng(9), 8, True)
-    trainer.net.eval()
+    served = trainer.exportable().eval()
     with torch.no_grad():
-        p_torch = torch.softmax(trainer.net(torch.from_numpy(to_nchw(crops))), 1)[:, 1].mean()
+        p_torch = torch.softmax(served(torch.from_numpy(to_nchw(crops))), 1)[:, 1].mean()
     predictor = Predictor(ModelStore(tmp_path / "models"))
     predictor.refresh()
     got = predictor.predict(crops)
@@ -176,6 +176,30 @@ def test_resume_continues_exactly_where_it_stopped(tmp_path: Path) -> None:
                     strict=True):
         assert torch.equal(a, b)
     assert second.export().version == 2
+    for a, b in zip(straight.exportable().state_dict().values(),
+                    second.exportable().state_dict().values(), strict=True):
+        assert torch.equal(a, b)  # the served average resumes too
+
+
+def test_served_weights_average_out_a_burst_of_wrong_labels(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    trainer = Trainer(small_cfg(lr=1e-3, average_decay=0.99), tmp_path)
+    for f in range(40):
+        trainer.add(5 * f, f % 5 == 0, produce(rng, 8, f % 5 == 0))
+    for _ in range(300):
+        trainer.step(200)
+    before = trainer.exportable().eval()
+    clean = produce(rng, 64, False)
+    for f in range(3):  # the worker takes three clean ones in a row
+        trainer.add(205 + f, True, clean[8 * f : 8 * f + 8])
+    for _ in range(20):
+        trainer.step(210)
+    x = torch.from_numpy(to_nchw(clean[24:]))
+    with torch.no_grad():
+        raw = torch.softmax(trainer.net.eval()(x), 1)[:, 1].mean()
+        served = torch.softmax(trainer.exportable().eval()(x), 1)[:, 1].mean()
+        was = torch.softmax(before(x), 1)[:, 1].mean()
+    assert served - was < 0.5 * (raw - was), (float(was), float(served), float(raw))
 
 
 def test_a_checkpoint_for_another_net_is_refused(tmp_path: Path) -> None:
@@ -240,7 +264,9 @@ def test_kill_9_during_a_checkpoint_write_leaves_the_previous_one(tmp_path: Path
 
 def test_served_model_is_calibrated_to_the_belts_class_mix(tmp_path: Path) -> None:
     rng = np.random.default_rng(4)
-    trainer = Trainer(small_cfg(memory_per_class=500, recent_fraction=0.0), tmp_path)
+    trainer = Trainer(
+        small_cfg(memory_per_class=500, recent_fraction=0.0, average_decay=0.0), tmp_path
+    )
     for f in range(100):  # 10 % removed on the belt; the batches are drawn half and half
         trainer.add(f, f % 10 == 0, produce(rng, 4, f % 10 == 0))
     for _ in range(20):

@@ -88,6 +88,9 @@ class LearnConfig:
     conv1: int = 8
     conv2: int = 16
     fc: int = 64
+    # The second pooling over the whole crop (max and mean per channel) instead of 2x2: the net
+    # then looks for features anywhere, not at places, and cannot memorise objects by layout.
+    global_pool: bool = False
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay
@@ -300,6 +303,7 @@ def _learn(t: Table) -> LearnConfig:
         conv1=t.getint("conv1", d.conv1, minval=1, maxval=512),
         conv2=t.getint("conv2", d.conv2, minval=1, maxval=512),
         fc=t.getint("fc", d.fc, minval=1, maxval=4096),
+        global_pool=t.getbool("global_pool", d.global_pool),
         batch=t.getint("batch", d.batch, minval=1, maxval=1024),
         lr=t.getfloat("lr", d.lr, above=0.0, maxval=1.0),
         beta=t.getfloat("beta", d.beta, minval=0.0, maxval=0.9999),

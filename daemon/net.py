@@ -17,8 +17,18 @@ from daemon.config import LearnConfig
 CLASSES = 2  # 0: kept, 1: removed
 
 
+class GlobalPool(nn.Module):
+    """Max and mean of each channel over the whole crop: where a feature appears stops
+    mattering, only whether (max) and how much (mean) — a bruise is a bruise anywhere."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x.amax(dim=(2, 3)), x.mean(dim=(2, 3))], dim=1)
+
+
 class ProduceNet(nn.Module):
-    def __init__(self, size: int, kernel: int, conv1: int, conv2: int, fc: int) -> None:
+    def __init__(
+        self, size: int, kernel: int, conv1: int, conv2: int, fc: int, global_pool: bool = False
+    ) -> None:
         super().__init__()
         self.features = nn.Sequential(
             nn.Conv2d(3, conv1, kernel, padding=kernel // 2),
@@ -27,9 +37,9 @@ class ProduceNet(nn.Module):
             nn.BatchNorm2d(conv1),
             nn.Conv2d(conv1, conv2, kernel, padding=kernel // 2),
             nn.ReLU(inplace=True),
-            nn.MaxPool2d(2),
+            GlobalPool() if global_pool else nn.MaxPool2d(2),
         )
-        flat = conv2 * (size // 4) * (size // 4)
+        flat = 2 * conv2 if global_pool else conv2 * (size // 4) * (size // 4)
         self.classifier = nn.Sequential(
             nn.Flatten(),
             nn.Linear(flat, fc),
@@ -43,7 +53,7 @@ class ProduceNet(nn.Module):
 
 
 def build_net(cfg: LearnConfig) -> ProduceNet:
-    return ProduceNet(cfg.input_size, cfg.kernel, cfg.conv1, cfg.conv2, cfg.fc)
+    return ProduceNet(cfg.input_size, cfg.kernel, cfg.conv1, cfg.conv2, cfg.fc, cfg.global_pool)
 
 
 def prepare(crops: list[np.ndarray] | tuple[np.ndarray, ...], size: int) -> np.ndarray:

@@ -175,7 +175,7 @@ class Trainer:
 
     def _shape(self) -> tuple[int, ...]:
         c = self.cfg
-        return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc)
+        return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
 
     def save_checkpoint(self) -> Path:
         """Weights, optimiser, counters, random state and training memory, written atomically:
@@ -216,7 +216,7 @@ class Trainer:
         if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck["shape"]) != shape:
             raise CheckpointError(
                 f"{path}: checkpoint is for a net of shape {tuple(ck.get('shape', ()))}, "
-                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc)"
+                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool)"
             )
         self.net.load_state_dict(ck["net"])
         if self.average is not None:

@@ -1,16 +1,17 @@
 """Inference latency per object: one track's crops through ONNX Runtime, p50 and p99, while the
 learner trains in its own process (as live), and the learner's step time beside it.
 
-    taskset -c 0 .venv/bin/python tools/bench_infer.py [--config scene.toml] [--paper]
-        [--objects 2000] [--crops 8] [--no-training]
+    .venv/bin/python tools/bench_infer.py --core 0 --trainer-core 1 [--config scene.toml]
+        [--paper] [--objects 2000] [--crops 8] [--no-training]
 
-taskset pins this process (inference) to one core; the trainer process inherits the mask, so
-`taskset -c 0` measures both sharing one core, `taskset -c 0,1` gives them a core each."""
+--core pins inference to one core, --trainer-core the learner process (as live, where the
+learner has its own process); the same core for both measures them sharing one."""
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import statistics
 import sys
 import tempfile
@@ -28,8 +29,11 @@ from daemon.config import LearnConfig, load_config  # noqa: E402
 PAPER = {"input_size": 64, "kernel": 5, "conv1": 32, "conv2": 64, "fc": 384}
 
 
-def _train_forever(cfg: LearnConfig, state: str, stop: Any, steps: Any) -> None:
+def _train_forever(cfg: LearnConfig, state: str, stop: Any, steps: Any, core: int | None) -> None:
     from daemon.trainer import Trainer
+
+    if core is not None:
+        os.sched_setaffinity(0, {core})
 
     trainer = Trainer(cfg, Path(state))
     rng = np.random.default_rng(0)
@@ -50,8 +54,12 @@ def main() -> int:
     ap.add_argument("--objects", type=int, default=2000)
     ap.add_argument("--crops", type=int, default=8, help="crops per track (config per_track)")
     ap.add_argument("--no-training", action="store_true", help="no trainer running beside")
+    ap.add_argument("--core", type=int, help="pin inference to this core")
+    ap.add_argument("--trainer-core", type=int, help="pin the trainer process to this core")
     args = ap.parse_args()
 
+    if args.core is not None:
+        os.sched_setaffinity(0, {args.core})
     cfg = load_config(args.config).learn if args.config else LearnConfig()
     if args.paper:
         cfg = replace(cfg, **PAPER)
@@ -73,7 +81,9 @@ def main() -> int:
         stop, steps = ctx.Event(), ctx.Value("i", 0)
         trainer = None
         if not args.no_training:
-            trainer = ctx.Process(target=_train_forever, args=(cfg, tmp, stop, steps))
+            trainer = ctx.Process(
+                target=_train_forever, args=(cfg, tmp, stop, steps, args.trainer_core)
+            )
             trainer.start()
             while steps.value < 3:  # the trainer is warm
                 time.sleep(0.05)

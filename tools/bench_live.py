@@ -40,8 +40,9 @@ def children(pid: int) -> list[int]:
 
 def name_of(pid: int) -> str:
     cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    return "learner" if "multiprocessing" in cmd else ("resource tracker" if "tracker" in cmd
-                                                         else cmd[:60])
+    if "resource_tracker" in cmd:
+        return "resource tracker"
+    return "learner" if "multiprocessing" in cmd else cmd[:60]
 
 
 def main() -> int:

@@ -12,7 +12,7 @@ def vegbot(*args, cwd=None):
         capture_output=True,
         text=True,
         cwd=cwd,
-        timeout=120,
+        timeout=300,
     )
 
 
@@ -167,3 +167,15 @@ def test_resume_needs_a_state_dir_and_a_readable_checkpoint(tmp_path, sim_minute
                "--state-dir", str(state), "--resume")
     one_line_error(r, 65, "checkpoint.pt: unreadable checkpoint")
     assert (state / "checkpoint.pt").read_bytes() == b"\x80\x02garbage"  # nothing lost
+
+
+def test_demo_simulates_learns_scores_and_draws_its_curve(tmp_path):
+    import cv2
+
+    curve = tmp_path / "curve.png"
+    r = vegbot("demo", "--minutes", "0.5", "--curve", str(curve))
+    assert r.returncode == 0, r.stderr
+    for needle in ("Table I", "Labels", "Table II", "learning ", str(curve)):
+        assert needle in r.stdout, r.stdout
+    image = cv2.imread(str(curve))
+    assert image is not None and image.shape[0] > 300

@@ -12,8 +12,9 @@ from daemon.config import Config
 from daemon.events import EventWriter
 from daemon.learning import LearningStage
 from daemon.pipeline import CAMERAS, Pipeline
-from daemon.prequential import Prequential, PrequentialCounter
+from daemon.prequential import PrequentialCounter
 from daemon.progress import Progress
+from daemon.score import AgreementScore
 from daemon.sources import Frame, Prefetcher, VideoFileSource, open_source
 
 
@@ -25,7 +26,7 @@ class LearningSummary:
     step_ms: float  # median over the last steps
     waited_s: float  # time replay waited for the learner
     after_minute: float
-    score: Prequential = field(default_factory=Prequential)
+    score: AgreementScore = field(default_factory=AgreementScore)
 
     def lines(self) -> list[str]:
         s = self.score
@@ -36,7 +37,7 @@ class LearningSummary:
         if s.judged:
             out.append(
                 f"vs labels     after minute {self.after_minute:g}: accuracy "
-                f"{100 * s.accuracy:.2f} % (never-remove {100 * s.baseline:.2f} %), removed "
+                f"{100 * s.accuracy:.2f} % (never-remove {100 * s.never_remove:.2f} %), removed "
                 f"recall {100 * s.recall:.1f} %, precision {100 * s.precision:.1f} % "
                 f"({s.judged} objects)"
             )

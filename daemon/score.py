@@ -265,12 +265,12 @@ def score_selection(
         elif r.model == 0:
             s.model_zero += 1
         said = None if r.p_remove is None else r.p_remove >= threshold
-        _tally(s.worker, said, r.removed)
-        _tally(s.task, said, r.target)
+        tally(s.worker, said, r.removed)
+        tally(s.task, said, r.target)
     return s
 
 
-def _tally(a: AgreementScore, said: bool | None, truly: bool) -> None:
+def tally(a: AgreementScore, said: bool | None, truly: bool) -> None:
     a.judged += 1
     a.actually_removed += truly
     if said is None:  # predicted nothing: wrong either way, and no removal claimed

@@ -39,8 +39,8 @@ def test_models_only_get_newer_and_the_learner_learns(replayed_minute):
     counter = PrequentialCounter(after_s=30.0, threshold=0.5)
     counter.feed(events)
     s = counter.score
-    assert s.judged >= 25 and s.removed >= 3
-    assert s.accuracy >= 0.9 and s.accuracy > s.baseline, vars(s)
+    assert s.judged >= 25 and s.actually_removed >= 3
+    assert s.accuracy >= 0.9 and s.accuracy > s.never_remove, vars(s)
 
 
 def test_resume_serves_the_last_model_from_the_first_object(sim_minute, tmp_path):

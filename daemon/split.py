@@ -2,14 +2,27 @@
 
 Seeds are the distance transform's peaks (one per object core). Pixels go to the seed that wins a
 power-distance contest (|p - c| - r), which cuts touching discs of unequal size at their contact
-point. A cut is kept where it runs between two notches — both of its ends lie inside the
-blob's convex hull by a good fraction of the smaller piece's radius — or where the two pieces
-differ plainly in colour. Two convex objects pressed together leave a notch on each side of the
-contact, however wide it is; a cucumber lying along a tomato may leave only one, but differs in
-colour. A banana has seeds along its ridge, but every cut across it ends on its convex outer side
-and both halves are the same yellow, so it stays whole. Where the seeds find nothing to cut, a
-thin object lying along a round one (no core of its own in the distance transform) is cut off
-between two deep concavities of the outline, if both pieces come out clearly more convex."""
+point. A cut between two pieces is kept where any of three things says they are two objects:
+
+- Notches: both ends of the cut lie inside the pair's convex hull by a good fraction of the
+  smaller piece's radius. Two convex objects pressed together leave a notch on each side of the
+  contact, however wide it is.
+- Hue: the two pieces, and their cores (the pixels around each seed), differ plainly in chroma
+  (Lab a, b; shading and highlights change lightness, not hue). A cucumber lying along a tomato
+  may leave only one notch, but differs in hue. The cores lie well inside their objects even
+  where the power-distance cut misses the true contact and a piece takes in part of its
+  neighbour. Cores of four fifths of their seed's radius, and the pieces' medians besides, keep
+  a bruise or a banana's green tip from passing for another object.
+- Rims: one end is notched and the lightness dips on the line between the two cores. Produce is
+  lit brightest in its middle and shaded towards its rim, so between the cores of two cucumbers
+  lying end to end the line crosses two rims; a bruise between two cores of one banana is a dip
+  too, but with no notch beside it.
+
+A banana has seeds along its ridge, but every cut across it ends on its convex outer side, its
+cores and pieces are the same yellow and its ridge is evenly lit, so it stays whole. Where the
+seeds find nothing to cut, a thin object lying along a round one (no core of its own in the
+distance transform) is cut off between two deep concavities of the outline, if both pieces come
+out clearly more convex."""
 
 from __future__ import annotations
 
@@ -17,14 +30,21 @@ import cv2
 import numpy as np
 
 MAX_SEEDS = 12  # a blob is at most a handful of objects; this bounds the cost of a bad blob
-COLOUR_SPLIT = 28.0  # distance of mean Lab colours (8-bit scaled) that marks two objects
+# Chroma distance (OpenCV's 8-bit Lab a, b) that marks two objects, for cores and pieces alike.
+# Measured on two touching clips: 20 over-splits, 30 misses more pairs.
+HUE_SPLIT = 25.0
+CORE_FRACTION = 0.8  # a core is the disc of this fraction of its seed's inscribed radius
+# Dip in lightness on the line between two cores, as a fraction of the darker core's, that marks
+# the two rims of objects pressed together (measured: 0.2 and 0.25 work alike, 0.15 over-splits).
+VALLEY_SPLIT = 0.2
+NOTCH_FLOOR_PX = 2.5  # the jaggies of a low-resolution outline reach one or two pixels
 
 
 def split_blob(
     mask: np.ndarray,
     min_radius_px: float,
     lab: np.ndarray | None = None,
-    notch_ratio: float = 0.15,
+    notch_ratio: float = 0.25,
 ) -> list[np.ndarray]:
     """mask: uint8 0/1 image of one connected blob; lab: the same crop in Lab colour, if the
     colour test is wanted. Returns one 0/1 mask per object."""
@@ -36,7 +56,7 @@ def split_blob(
     if len(seeds) < 2:
         return _split_at_defects(mask, min_radius_px)
     labels = _assign(mask, dist, seeds)
-    groups = _merge_weak_cuts(labels, [r for _, r in seeds], notch_ratio, lab)
+    groups = _merge_weak_cuts(labels, seeds, notch_ratio, lab)
     if len(groups) < 2:
         return _split_at_defects(mask, min_radius_px)
     pieces = []
@@ -73,27 +93,30 @@ def _assign(
     return labels
 
 
-def _mean_colours(labels: np.ndarray, lab: np.ndarray, n: int) -> np.ndarray:
-    flat = labels.ravel()
-    counts = np.maximum(np.bincount(flat, minlength=n + 1), 1)
-    chans = [np.bincount(flat, weights=lab[:, :, c].ravel(), minlength=n + 1) for c in range(3)]
-    return np.stack(chans, axis=1) / counts[:, None]
+def _core_hues(
+    mask: np.ndarray, seeds: list[tuple[np.ndarray, float]], lab: np.ndarray
+) -> np.ndarray:
+    """Median chroma (a, b) of each seed's core: a median, so that a spot or a highlight inside
+    the core does not move it."""
+    hues = np.zeros((len(seeds), 2), np.float32)
+    for k, (c, r) in enumerate(seeds):
+        core = np.zeros(mask.shape, np.uint8)
+        centre = (int(round(float(c[0]))), int(round(float(c[1]))))
+        cv2.circle(core, centre, max(1, int(CORE_FRACTION * r)), 1, -1)
+        inside = (core > 0) & mask
+        if inside.any():
+            hues[k] = np.median(lab[inside][:, 1:].astype(np.float32), axis=0)
+    return hues
 
 
-_BAND = np.ones((5, 5), np.uint8)
-
-
-def _colour_step(labels: np.ndarray, lab: np.ndarray, a: int, b: int) -> float:
-    """Colour difference right across the cut: mean Lab of each piece's pixels within two pixels
-    of the other. A banana's green stem end changes its piece's mean colour, not the colour on
-    both sides of a cut through its yellow middle."""
-    in_a = (labels == a).astype(np.uint8)
-    in_b = (labels == b).astype(np.uint8)
-    side_a = (cv2.dilate(in_b, _BAND) > 0) & (in_a > 0)
-    side_b = (cv2.dilate(in_a, _BAND) > 0) & (in_b > 0)
-    if not side_a.any() or not side_b.any():
-        return 0.0
-    return float(np.linalg.norm(lab[side_a].mean(axis=0) - lab[side_b].mean(axis=0)))
+def _piece_hues(labels: np.ndarray, lab: np.ndarray, n: int) -> np.ndarray:
+    """Median chroma of each piece: a bruise can fill a core, but not most of a piece."""
+    hues = np.zeros((n, 2), np.float32)
+    for k in range(1, n + 1):
+        inside = labels == k
+        if inside.any():
+            hues[k - 1] = np.median(lab[inside][:, 1:].astype(np.float32), axis=0)
+    return hues
 
 
 def _pair_hull(labels: np.ndarray, a: int, b: int) -> np.ndarray:
@@ -104,13 +127,34 @@ def _pair_hull(labels: np.ndarray, a: int, b: int) -> np.ndarray:
     return cv2.convexHull(np.concatenate(contours))
 
 
+def _valley(seeds: list[tuple[np.ndarray, float]], a: int, b: int, lightness: np.ndarray) -> float:
+    """How far the lightness dips on the straight line between two seeds, as a fraction of the
+    darker end."""
+    ca, cb = seeds[a - 1][0], seeds[b - 1][0]
+    n = int(np.linalg.norm(ca - cb)) + 1
+    if n < 3:
+        return 0.0
+    steps = np.linspace(0.0, 1.0, n)
+    h, w = lightness.shape
+    xs = np.clip(np.round(ca[0] + steps * (cb[0] - ca[0])).astype(int), 0, w - 1)
+    ys = np.clip(np.round(ca[1] + steps * (cb[1] - ca[1])).astype(int), 0, h - 1)
+    profile = lightness[ys, xs]
+    ends = float(min(profile[0], profile[-1]))
+    return (ends - float(profile.min())) / max(ends, 1.0)
+
+
 def _merge_weak_cuts(
     labels: np.ndarray,
-    radii: list[float],
+    seeds: list[tuple[np.ndarray, float]],
     notch_ratio: float,
     lab: np.ndarray | None,
 ) -> list[set[int]]:
-    colours = _mean_colours(labels, lab, len(radii)) if lab is not None else None
+    radii = [r for _, r in seeds]
+    hues = piece_hues = lightness = None
+    if lab is not None:
+        hues = _core_hues(labels > 0, seeds, lab)
+        piece_hues = _piece_hues(labels, lab, len(seeds))
+        lightness = cv2.GaussianBlur(lab[:, :, 0], (3, 3), 0).astype(np.float32)
     n = len(radii)
     parent = list(range(n + 1))
 
@@ -121,16 +165,22 @@ def _merge_weak_cuts(
         return a
 
     for (a, b), ends in _cut_ends(labels).items():
-        need = max(1.5, notch_ratio * min(radii[a - 1], radii[b - 1]))
+        need = max(NOTCH_FLOOR_PX, notch_ratio * min(radii[a - 1], radii[b - 1]))
         hull = _pair_hull(labels, a, b)
-        depth = min(cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in ends)
-        if depth >= need:
+        depths = [cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in ends]
+        if min(depths) >= need:
             continue
         if (
-            colours is not None
-            and lab is not None
-            and np.linalg.norm(colours[a] - colours[b]) >= COLOUR_SPLIT
-            and _colour_step(labels, lab, a, b) >= 0.45 * COLOUR_SPLIT
+            hues is not None
+            and piece_hues is not None
+            and np.linalg.norm(hues[a - 1] - hues[b - 1]) >= HUE_SPLIT
+            and np.linalg.norm(piece_hues[a - 1] - piece_hues[b - 1]) >= HUE_SPLIT
+        ):
+            continue
+        if (
+            lightness is not None
+            and max(depths) >= NOTCH_FLOOR_PX
+            and _valley(seeds, a, b, lightness) >= VALLEY_SPLIT
         ):
             continue
         parent[find(a)] = find(b)

@@ -1,5 +1,8 @@
+from pathlib import Path
+
 import cv2
 import numpy as np
+import pytest
 
 from daemon.split import split_blob
 
@@ -62,3 +65,53 @@ def test_thin_object_lying_along_a_round_one_is_cut_off():
     small, big = sorted(int(p.sum()) for p in parts)
     assert abs(big - np.pi * 20**2) < 0.1 * np.pi * 20**2
     assert abs(small - np.pi * 45 * 7) < 0.2 * np.pi * 45 * 7
+
+
+def shaded_lab(parts, bgr, bruise=None):
+    """Render each part (a 0/1 mask) in its colour, brightest in its middle and shaded towards
+    its own rim as lit produce is, on a grey belt; returns (mask, Lab image)."""
+    h, w = parts[0].shape
+    img = np.full((h, w, 3), 60, np.float32)
+    for part, colour in zip(parts, bgr, strict=True):
+        d = cv2.distanceTransform(part, cv2.DIST_L2, 5)
+        light = 0.55 + 0.45 * np.minimum(1.0, d / (0.6 * d.max()))
+        for c in range(3):
+            img[:, :, c] = np.where(part > 0, colour[c] * light, img[:, :, c])
+    if bruise is not None:
+        cx, cy, r = bruise
+        spot = np.zeros((h, w), np.uint8)
+        cv2.circle(spot, (cx, cy), r, 1, -1)
+        img[spot > 0] *= np.array([0.35, 0.45, 0.55], np.float32)  # towards a dark brown
+    mask = (np.maximum.reduce(parts) > 0).astype(np.uint8)
+    return mask, cv2.cvtColor(np.clip(img, 0, 255).astype(np.uint8), cv2.COLOR_BGR2LAB)
+
+
+def test_bruise_between_two_cores_does_not_cut_a_banana():
+    # The bruise dips the lightness between two of the banana's cores by half, as two rims
+    # would; but no notch stands beside it.
+    m = np.zeros((200, 300), np.uint8)
+    cv2.ellipse(m, (150, 40), (110, 110), 0, 50, 130, 1, 28)
+    yellow = (40, 200, 230)
+    mask, lab = shaded_lab([m], [yellow], bruise=(157, 149, 5))
+    assert len(split_blob(mask, 3.0, lab)) == 1
+
+
+TOUCHING = Path(__file__).parent / "data" / "touching"
+# Blobs cut from the simulator's touching-groups footage (and one bruised banana from the bruise
+# task), as the detector hands them over: a half-resolution mask and its colours. The name says
+# what lies in the blob and how many objects it is. The splitter before this one (notches and
+# mean colours only) got every one wrong.
+CASES = sorted(".".join(p.name.split(".")[:2]) for p in TOUCHING.glob("*.mask.png"))
+MIN_RADIUS = 0.7 * 12.0 * 0.5  # the detector's, at 12 px/cm and half scale
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_real_touching_blobs(case):
+    mask = (cv2.imread(str(TOUCHING / f"{case}.mask.png"), cv2.IMREAD_GRAYSCALE) > 0).astype(
+        np.uint8
+    )
+    lab = cv2.cvtColor(cv2.imread(str(TOUCHING / f"{case}.bgr.png")), cv2.COLOR_BGR2LAB)
+    expected = int(case.split(".")[1])
+    parts = split_blob(mask, MIN_RADIUS, lab)
+    assert len(parts) == expected
+    assert int(sum(p.sum() for p in parts)) == int(mask.sum())  # every pixel goes somewhere

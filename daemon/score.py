@@ -222,12 +222,12 @@ def score(
     until_minute: float | None = None,
     threshold: float = DEFAULT_THRESHOLD,
 ) -> Score:
-    detections = _detections(events)
+    detections = detections_by_frame(events)
     votes: Votes = defaultdict(Counter)
     det_scores = {}
     for cam, by_frame in detections.items():
         det_scores[cam] = _score_camera(
-            _ground_truth(truth, cam), by_frame, votes if cam == "anterior" else None
+            truth_by_frame(truth, cam), by_frame, votes if cam == "anterior" else None
         )
     result = Score(det_scores, _score_labels(truth, events, votes))
     preds = [e for e in events if e["type"] == "prediction"]
@@ -243,7 +243,7 @@ def score(
 def object_records(truth: Truth, events: list[dict[str, Any]]) -> list[ObjectRecord]:
     """Every object seen in the anterior view, with the prediction Table II scores it by."""
     votes: Votes = defaultdict(Counter)
-    _score_camera(_ground_truth(truth, "anterior"), _detections(events)["anterior"], votes)
+    _score_camera(truth_by_frame(truth, "anterior"), detections_by_frame(events)["anterior"], votes)
     return _records(truth, events, votes)
 
 
@@ -280,7 +280,7 @@ def tally(a: AgreementScore, said: bool | None, truly: bool) -> None:
     a.true_removed += said and truly
 
 
-def _detections(events: list[dict[str, Any]]) -> dict[str, Detections]:
+def detections_by_frame(events: list[dict[str, Any]]) -> dict[str, Detections]:
     detections: dict[str, Detections] = {
         "anterior": defaultdict(list),
         "posterior": defaultdict(list),
@@ -293,7 +293,7 @@ def _detections(events: list[dict[str, Any]]) -> dict[str, Detections]:
     return detections
 
 
-def _ground_truth(truth: Truth, cam: str) -> dict[int, list[tuple[int, float, float, float]]]:
+def truth_by_frame(truth: Truth, cam: str) -> dict[int, list[tuple[int, float, float, float]]]:
     gt: dict[int, list[tuple[int, float, float, float]]] = defaultdict(list)
     for o in truth.objects:
         for f, x, y, r in o.frames[cam]:
@@ -310,24 +310,36 @@ def _score_camera(
     for f in set(gt) | set(dets):
         objs, ds = gt.get(f, []), dets.get(f, [])
         s.objects += len(objs)
-        pairs = sorted(
-            (math.hypot(x - dx, y - dy), i, j)
-            for i, (_, x, y, r) in enumerate(objs)
-            for j, (dx, dy, _) in enumerate(ds)
-            if math.hypot(x - dx, y - dy) <= r
-        )
-        used_o: set[int] = set()
-        used_d: set[int] = set()
-        for _, i, j in pairs:
-            if i in used_o or j in used_d:
-                continue
-            used_o.add(i)
-            used_d.add(j)
-            if votes is not None:
+        pairs = match_frame(objs, ds)
+        if votes is not None:
+            for i, j in pairs:
                 votes[ds[j][2]][objs[i][0]] += 1
-        s.matched += len(used_o)
-        s.false += len(ds) - len(used_d)
+        s.matched += len(pairs)
+        s.false += len(ds) - len(pairs)
     return s
+
+
+def match_frame(
+    objs: list[tuple[int, float, float, float]], dets: list[tuple[float, float, int]]
+) -> list[tuple[int, int]]:
+    """One frame's matches (object index, detection index): nearest pairs first, a detection
+    within the object's radius, each object and each detection used once."""
+    pairs = sorted(
+        (math.hypot(x - dx, y - dy), i, j)
+        for i, (_, x, y, r) in enumerate(objs)
+        for j, (dx, dy, _) in enumerate(dets)
+        if math.hypot(x - dx, y - dy) <= r
+    )
+    used_o: set[int] = set()
+    used_d: set[int] = set()
+    out = []
+    for _, i, j in pairs:
+        if i in used_o or j in used_d:
+            continue
+        used_o.add(i)
+        used_d.add(j)
+        out.append((i, j))
+    return out
 
 
 def _track_objects(votes: Votes) -> dict[int, tuple[int, int]]:

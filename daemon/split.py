@@ -99,23 +99,31 @@ def _core_hues(
     """Median chroma (a, b) of each seed's core: a median, so that a spot or a highlight inside
     the core does not move it."""
     hues = np.zeros((len(seeds), 2), np.float32)
+    h, w = mask.shape
     for k, (c, r) in enumerate(seeds):
-        core = np.zeros(mask.shape, np.uint8)
-        centre = (int(round(float(c[0]))), int(round(float(c[1]))))
-        cv2.circle(core, centre, max(1, int(CORE_FRACTION * r)), 1, -1)
-        inside = (core > 0) & mask
+        rad = max(1, int(CORE_FRACTION * r))
+        cx, cy = int(round(float(c[0]))), int(round(float(c[1])))
+        x0, y0 = max(0, cx - rad), max(0, cy - rad)
+        x1, y1 = min(w, cx + rad + 1), min(h, cy + rad + 1)
+        core = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.circle(core, (cx - x0, cy - y0), rad, 1, -1)
+        inside = (core > 0) & mask[y0:y1, x0:x1]
         if inside.any():
-            hues[k] = np.median(lab[inside][:, 1:].astype(np.float32), axis=0)
+            hues[k] = np.median(lab[y0:y1, x0:x1][inside][:, 1:].astype(np.float32), axis=0)
     return hues
 
 
 def _piece_hues(labels: np.ndarray, lab: np.ndarray, n: int) -> np.ndarray:
     """Median chroma of each piece: a bruise can fill a core, but not most of a piece."""
+    flat = labels.ravel()
+    order = np.argsort(flat, kind="stable")
+    chroma = lab.reshape(-1, 3)[order, 1:].astype(np.float32)
+    bounds = np.searchsorted(flat[order], np.arange(n + 2))
     hues = np.zeros((n, 2), np.float32)
     for k in range(1, n + 1):
-        inside = labels == k
-        if inside.any():
-            hues[k - 1] = np.median(lab[inside][:, 1:].astype(np.float32), axis=0)
+        lo, hi = bounds[k], bounds[k + 1]
+        if hi > lo:
+            hues[k - 1] = np.median(chroma[lo:hi], axis=0)
     return hues
 
 
@@ -150,11 +158,8 @@ def _merge_weak_cuts(
     lab: np.ndarray | None,
 ) -> list[set[int]]:
     radii = [r for _, r in seeds]
+    # Colour is looked at only once a cut fails the notch test: it costs more than the shape.
     hues = piece_hues = lightness = None
-    if lab is not None:
-        hues = _core_hues(labels > 0, seeds, lab)
-        piece_hues = _piece_hues(labels, lab, len(seeds))
-        lightness = cv2.GaussianBlur(lab[:, :, 0], (3, 3), 0).astype(np.float32)
     n = len(radii)
     parent = list(range(n + 1))
 
@@ -170,6 +175,10 @@ def _merge_weak_cuts(
         depths = [cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in ends]
         if min(depths) >= need:
             continue
+        if lab is not None and hues is None:
+            hues = _core_hues(labels > 0, seeds, lab)
+            piece_hues = _piece_hues(labels, lab, n)
+            lightness = cv2.GaussianBlur(lab[:, :, 0], (3, 3), 0).astype(np.float32)
         if (
             hues is not None
             and piece_hues is not None

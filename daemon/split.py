@@ -47,7 +47,8 @@ def split_blob(
     notch_ratio: float = 0.25,
 ) -> list[np.ndarray]:
     """mask: uint8 0/1 image of one connected blob; lab: the same crop in Lab colour, if the
-    colour test is wanted. Returns one 0/1 mask per object."""
+    hue and rim tests are wanted (without it, only the outline decides). Returns one 0/1 mask
+    per object."""
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
     dmax = float(dist.max())
     if dmax < 2 * min_radius_px:

@@ -79,6 +79,8 @@ class Capture:
 
     def _put(self, frame: Frame) -> None:
         with self._wake:
+            if self._stop.is_set():
+                return  # shutting down: nothing will take it, and no full queue lost it
             if len(self._frames) == self._frames.maxlen:
                 self.dropped += 1
             self._frames.append(frame)

@@ -250,10 +250,12 @@ class LiveDaemon:
 
     def _shutdown(self) -> None:
         self.notifier.stopping("stopping: " + self.status_line())
-        self.processor.stop.set()
-        self.processor.thread.join(JOIN_S)
+        # Cameras first: frames that keep arriving while the pipeline flushes (a checkpoint,
+        # about half a second) would be pushed out of the full queues and counted as dropped.
         for cap in self.captures.values():
             cap.stop()
+        self.processor.stop.set()
+        self.processor.thread.join(JOIN_S)
         for cap in self.captures.values():
             if not cap.join(JOIN_S):
                 log.warning("%s: capture thread did not stop", cap.source.name)

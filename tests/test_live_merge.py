@@ -116,3 +116,17 @@ def test_full_queue_drops_the_oldest_and_counts() -> None:
     assert cap.join(2.0)
     assert cap.dropped == 46 and cap.delivered == 50 and cap.ended
     assert [cap.take().t for _ in range(4)] == [i / 30 for i in range(46, 50)]  # type: ignore[union-attr]
+
+
+def test_frames_arriving_after_stop_are_not_counted_as_dropped() -> None:
+    # At shutdown the cameras are stopped before the pipeline flushes; a frame a camera was
+    # still reading is let go, not counted as lost to a full queue.
+    wake = threading.Condition()
+    cap = Capture("anterior", Timed("a", [0.0]), wake, depth=1)
+    cap._put(Frame(0, 0.0, IMAGE))
+    cap._put(Frame(1, 0.033, IMAGE))  # queue of one is full: a real drop
+    assert cap.dropped == 1
+    cap.stop()
+    cap._put(Frame(2, 0.067, IMAGE))
+    assert cap.dropped == 1 and cap.delivered == 2
+    assert cap.take() is not None and cap.take() is None

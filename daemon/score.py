@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from daemon.matching import greedy_pairs
 from daemon.truth import Truth
 
 DEFAULT_AFTER_MINUTE = 10.0
@@ -324,22 +325,12 @@ def match_frame(
 ) -> list[tuple[int, int]]:
     """One frame's matches (object index, detection index): nearest pairs first, a detection
     within the object's radius, each object and each detection used once."""
-    pairs = sorted(
+    return greedy_pairs(
         (math.hypot(x - dx, y - dy), i, j)
         for i, (_, x, y, r) in enumerate(objs)
         for j, (dx, dy, _) in enumerate(dets)
         if math.hypot(x - dx, y - dy) <= r
     )
-    used_o: set[int] = set()
-    used_d: set[int] = set()
-    out = []
-    for _, i, j in pairs:
-        if i in used_o or j in used_d:
-            continue
-        used_o.add(i)
-        used_d.add(j)
-        out.append((i, j))
-    return out
 
 
 def _track_objects(votes: Votes) -> dict[int, tuple[int, int]]:

@@ -19,6 +19,7 @@ import numpy as np
 from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import TrackConfig
 from daemon.detect import Blob
+from daemon.matching import greedy_pairs
 
 
 @dataclass
@@ -169,7 +170,7 @@ class Tracker:
         return last.blob.cx + dx, last.blob.cy + dy
 
     def _associate(self, t: float, blobs: list[Blob]) -> list[tuple[Track, int]]:
-        pairs = []
+        candidates = []
         for track in self.active:
             px, py = self._predict(track, t)
             shift = math.hypot(px - track.last.blob.cx, py - track.last.blob.cy)
@@ -177,18 +178,9 @@ class Tracker:
                 d = math.hypot(b.cx - px, b.cy - py)
                 gate = self.cfg.gate_factor * max(b.radius, track.last.blob.radius) + 0.3 * shift
                 if d <= gate:
-                    pairs.append((d, id(track), j, track))
-        pairs.sort(key=lambda p: (p[0], p[1], p[2]))
-        used_tracks: set[int] = set()
-        used_blobs: set[int] = set()
-        matched = []
-        for _, tid, j, track in pairs:
-            if tid in used_tracks or j in used_blobs:
-                continue
-            used_tracks.add(tid)
-            used_blobs.add(j)
-            matched.append((track, j))
-        return matched
+                    candidates.append((d, track.id, j))
+        by_id = {track.id: track for track in self.active}
+        return [(by_id[tid], j) for tid, j in greedy_pairs(candidates)]
 
     def _speed_sample(self, prev: Observation, obs: Observation, samples: list[float]) -> None:
         if obs.t <= prev.t:

@@ -124,11 +124,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         truth = load_truth(args.truth)
-        report = classify(truth, _extras(args.truth), read_events(args.events), (w, h))
+        extras = _extras(args.truth)
+        report = classify(truth, extras, read_events(args.events), (w, h))
     except VegbotError as e:
         print(f"error: {e}", file=sys.stderr)
         return 65
-    extras = _extras(args.truth)
     for cam, e in report.items():
         acc = 100.0 * (e.objects - e.missed) / max(1, e.objects + e.false)
         print(f"{cam}: {e.objects} objects, {e.missed} missed, {e.false} false: {acc:.2f}%")

@@ -15,9 +15,9 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from daemon.belt import BeltMotion
 from daemon.config import ObserveConfig
-from daemon.track import TrackSummary
+from daemon.vision.belt import BeltMotion
+from daemon.vision.track import TrackSummary
 
 
 @dataclass

@@ -22,7 +22,7 @@ def replayed_minute(
 ) -> tuple[Path, object]:
     """The simulated minute replayed once: (events file, replay summary)."""
     from daemon.config import load_config
-    from daemon.replay import run_replay
+    from daemon.runtime.replay import run_replay
 
     events = tmp_path_factory.mktemp("replayed") / "events.jsonl"
     summary = run_replay(load_config(sim_minute / "scene.toml"), events, progress=False)

@@ -1,6 +1,6 @@
 import pytest
 
-from daemon.belt import BeltFrame, BeltMotion
+from daemon.vision.belt import BeltFrame, BeltMotion
 
 
 def test_odometer_integrates_the_speed_in_force():

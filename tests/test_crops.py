@@ -1,8 +1,8 @@
 import cv2
 import numpy as np
 
-from daemon.crops import crop_object
-from daemon.detect import Blob
+from daemon.vision.crops import crop_object
+from daemon.vision.detect import Blob
 
 
 def test_rotated_box_comes_out_upright_square_and_padded_black():

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from daemon.curves import moving_curve, write_curve
-from daemon.score import ObjectRecord
+from daemon.evaluate.curves import moving_curve, write_curve
+from daemon.evaluate.score import ObjectRecord
 from tests.test_score_table2 import write_clip
 
 ROOT = Path(__file__).resolve().parents[1]

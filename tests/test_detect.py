@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from daemon.config import DetectConfig
-from daemon.detect import Detector
+from daemon.vision.detect import Detector
 from tests.synth import belt, disc, ellipse
 
 PPC = 12.0

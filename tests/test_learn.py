@@ -11,11 +11,11 @@ import pytest
 import torch
 
 from daemon.config import LearnConfig
-from daemon.infer import Predictor
-from daemon.memory import TrainingMemory
-from daemon.modelstore import ModelStore
-from daemon.net import to_nchw
-from daemon.trainer import CheckpointError, Trainer
+from daemon.learn.memory import TrainingMemory
+from daemon.learn.net import to_nchw
+from daemon.learn.trainer import CheckpointError, Trainer
+from daemon.serve.infer import Predictor
+from daemon.serve.modelstore import ModelStore
 
 SIZE = 32
 
@@ -215,7 +215,7 @@ from dataclasses import replace
 from pathlib import Path
 import numpy as np
 from daemon.config import LearnConfig
-from daemon.trainer import CheckpointError, Trainer
+from daemon.learn.trainer import CheckpointError, Trainer
 
 cfg = replace(LearnConfig(), input_size=32, conv1=8, conv2=16, fc=32, memory_per_class=20000)
 trainer = Trainer(cfg, Path(sys.argv[1]))
@@ -290,7 +290,7 @@ def test_served_model_is_calibrated_to_the_belts_class_mix(tmp_path: Path) -> No
 def test_live_learner_sets_a_bad_checkpoint_aside_and_starts_afresh(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from daemon.learner_proc import LearnerProcess
+    from daemon.learn.process import LearnerProcess
 
     (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with caplog.at_level(logging.ERROR, logger="vegbot.learn"):

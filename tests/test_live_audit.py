@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from daemon.audit import AuditLog, AuditRow
+from daemon.runtime.audit import AuditLog, AuditRow
 
 
 def _row(track: int, removed: bool = False) -> AuditRow:
@@ -69,7 +69,7 @@ def test_unwritable_state_dir_is_a_one_line_error(tmp_path: Path) -> None:
 WRITER = """
 import sys, time
 from pathlib import Path
-from daemon.audit import AuditLog, AuditRow
+from daemon.runtime.audit import AuditLog, AuditRow
 audit = AuditLog(Path(sys.argv[1]))
 audit.BATCH_S = 0.01
 i = 0

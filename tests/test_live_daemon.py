@@ -18,15 +18,15 @@ from pathlib import Path
 
 import pytest
 
-from daemon.audit import AuditLog
 from daemon.config import load_config
 from daemon.errors import SourceError
 from daemon.events import EventWriter
-from daemon.live import LiveDaemon
-from daemon.paced import PacedFileSource
-from daemon.service import Notifier, socket_address
+from daemon.runtime.audit import AuditLog
+from daemon.runtime.live import LiveDaemon
+from daemon.runtime.sd_notify import Notifier, socket_address
 from daemon.sim.scenario import SimOptions, simulate
-from daemon.sources import Frame, FrameSource
+from daemon.sources.paced import PacedFileSource
+from daemon.sources.source import Frame, FrameSource
 from tests.notify_listener import NotifyListener
 
 REPO = Path(__file__).resolve().parents[1]

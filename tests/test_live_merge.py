@@ -12,10 +12,10 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from daemon.capture import Capture
 from daemon.errors import SourceError
-from daemon.merge import EndOfStreams, Merger
-from daemon.sources import Frame, FrameSource, SourceStats
+from daemon.sources.capture import Capture
+from daemon.sources.merge import EndOfStreams, Merger
+from daemon.sources.source import Frame, FrameSource, SourceStats
 
 IMAGE = np.zeros((4, 4, 3), np.uint8)
 

@@ -1,9 +1,9 @@
 import pytest
 
-from daemon.belt import BeltMotion
 from daemon.config import ObserveConfig
 from daemon.observe import Observer
-from daemon.track import TrackSummary
+from daemon.vision.belt import BeltMotion
+from daemon.vision.track import TrackSummary
 
 HALF = 26.7  # posterior half view, cm
 

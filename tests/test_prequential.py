@@ -1,6 +1,6 @@
 """The replay summary's score against the labels: last prediction before the label decides."""
 
-from daemon.prequential import PrequentialCounter
+from daemon.evaluate.prequential import PrequentialCounter
 
 
 def pred(track, t, p, model=1):

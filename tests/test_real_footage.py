@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from daemon.cli.detect import SingleCamera, run_detect
 from daemon.config import DetectConfig, TrackConfig, parse_roi
-from daemon.detect_cmd import SingleCamera, run_detect
 
 VIDEO = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"
 VIDEO = VIDEO / "delta_conveyor_belt.mp4"

@@ -3,10 +3,10 @@
 import json
 
 from daemon.config import load_config
+from daemon.evaluate.score import score
+from daemon.evaluate.truth import load_truth
 from daemon.events import read_events
-from daemon.replay import run_replay
-from daemon.score import score
-from daemon.truth import load_truth
+from daemon.runtime.replay import run_replay
 
 
 def test_replay_scores_on_a_simulated_minute(sim_minute, replayed_minute):

@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 from daemon.config import load_config
+from daemon.evaluate.prequential import PrequentialCounter
 from daemon.events import read_events
-from daemon.prequential import PrequentialCounter
-from daemon.replay import run_replay
+from daemon.runtime.replay import run_replay
 
 
 def test_every_object_is_predicted_before_its_label(replayed_minute):

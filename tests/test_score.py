@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from daemon.score import score
-from daemon.truth import load_truth
+from daemon.evaluate.score import score
+from daemon.evaluate.truth import load_truth
 
 
 def truth_file(tmp_path):

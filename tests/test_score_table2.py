@@ -5,8 +5,8 @@ import json
 import pytest
 
 from daemon.cli import main
-from daemon.score import object_records, score, score_selection
-from daemon.truth import load_truth
+from daemon.evaluate.score import object_records, score, score_selection
+from daemon.evaluate.truth import load_truth
 
 FPS = 30.0
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from daemon.logsetup import under_systemd
+from daemon.runtime.logsetup import under_systemd
 
 JOURNALD = "/lib/systemd/systemd-journald"
 REPO = Path(__file__).resolve().parents[1]
@@ -26,7 +26,7 @@ trap 'kill $JPID' EXIT
 for i in $(seq 100); do [ -S /run/systemd/journal/socket ] && break; sleep 0.05; done
 INVOCATION_ID=0123456789abcdef {python} -c '
 import logging
-from daemon.logsetup import setup_logging
+from daemon.runtime.logsetup import setup_logging
 assert setup_logging() == "journal"
 log = logging.getLogger("vegbot.live")
 log.info("object 12 kept", extra={{"TRACK": 12, "REMOVED": 0, "CAMERA": "anterior"}})

@@ -6,7 +6,7 @@ import os
 import uuid
 from pathlib import Path
 
-from daemon.service import Notifier, socket_address, watchdog_interval
+from daemon.runtime.sd_notify import Notifier, socket_address, watchdog_interval
 from tests.notify_listener import NotifyListener
 
 

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 import daemon.sim.bruise as bruise_mod
+from daemon.cli.simulate import report
 from daemon.config import load_config
-from daemon.detect import Detector
-from daemon.score import score
+from daemon.evaluate.score import score
+from daemon.evaluate.truth import Truth, TruthObject, load_truth
 from daemon.sim.bruise import AREA_RANGE, Bruise
-from daemon.sim.cli import report
 from daemon.sim.kinds import KIND_NAMES, bruise_map, make_sprite, random_look, rotated
 from daemon.sim.scenario import SimOptions, SimSummary, plan, simulate
-from daemon.truth import Truth, TruthObject, load_truth
+from daemon.vision.detect import Detector
 
 PPC = 12.0
 GREY = np.array([0.114, 0.587, 0.299], np.float32)

@@ -3,7 +3,13 @@ import numpy as np
 import pytest
 
 from daemon.errors import SourceError
-from daemon.sources import ImageFolderSource, Prefetcher, V4L2Source, VideoFileSource, open_source
+from daemon.sources.source import (
+    ImageFolderSource,
+    Prefetcher,
+    V4L2Source,
+    VideoFileSource,
+    open_source,
+)
 from tests.synth import belt, disc, write_video
 
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from daemon.split import split_blob
+from daemon.vision.split import split_blob
 
 
 def mask_of(*shapes):

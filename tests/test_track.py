@@ -1,7 +1,7 @@
-from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import TrackConfig
-from daemon.detect import Blob
-from daemon.track import Tracker
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.detect import Blob
+from daemon.vision.track import Tracker
 
 PPC = 12.0
 

@@ -30,7 +30,7 @@ PAPER = {"input_size": 64, "kernel": 5, "conv1": 32, "conv2": 64, "fc": 384}
 
 
 def _train_forever(cfg: LearnConfig, state: str, stop: Any, steps: Any, core: int | None) -> None:
-    from daemon.trainer import Trainer
+    from daemon.learn.trainer import Trainer
 
     if core is not None:
         os.sched_setaffinity(0, {core})
@@ -63,9 +63,9 @@ def main() -> int:
     cfg = load_config(args.config).learn if args.config else LearnConfig()
     if args.paper:
         cfg = replace(cfg, **PAPER)
-    from daemon.infer import Predictor
-    from daemon.modelstore import ModelStore
-    from daemon.trainer import Trainer
+    from daemon.learn.trainer import Trainer
+    from daemon.serve.infer import Predictor
+    from daemon.serve.modelstore import ModelStore
 
     with tempfile.TemporaryDirectory() as tmp:
         exporter = Trainer(cfg, Path(tmp) / "export")

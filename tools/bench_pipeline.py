@@ -24,13 +24,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cv2  # noqa: E402
 
-from daemon import crops, pipeline  # noqa: E402
 from daemon.config import load_config  # noqa: E402
-from daemon.detect import Detector  # noqa: E402
 from daemon.observe import Observer  # noqa: E402
-from daemon.pipeline import CAMERAS, Pipeline  # noqa: E402
-from daemon.sources import Frame, open_source  # noqa: E402
-from daemon.track import Tracker  # noqa: E402
+from daemon.runtime import pipeline  # noqa: E402
+from daemon.runtime.pipeline import CAMERAS, Pipeline  # noqa: E402
+from daemon.sources.source import Frame, open_source  # noqa: E402
+from daemon.vision import crops  # noqa: E402
+from daemon.vision.detect import Detector  # noqa: E402
+from daemon.vision.track import Tracker  # noqa: E402
 
 STAGES = ("detect", "crops", "track", "observe")
 

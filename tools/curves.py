@@ -16,11 +16,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from daemon.curves import AGAINST, write_curve  # noqa: E402
 from daemon.errors import VegbotError  # noqa: E402
+from daemon.evaluate.curves import AGAINST, write_curve  # noqa: E402
+from daemon.evaluate.score import ObjectRecord, object_records, score_selection  # noqa: E402
+from daemon.evaluate.truth import load_truth  # noqa: E402
 from daemon.events import read_events  # noqa: E402
-from daemon.score import ObjectRecord, object_records, score_selection  # noqa: E402
-from daemon.truth import load_truth  # noqa: E402
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

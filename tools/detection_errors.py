@@ -26,9 +26,9 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from daemon.errors import VegbotError  # noqa: E402
+from daemon.evaluate.score import detections_by_frame, match_frame, truth_by_frame  # noqa: E402
+from daemon.evaluate.truth import Truth, load_truth  # noqa: E402
 from daemon.events import read_events  # noqa: E402
-from daemon.score import detections_by_frame, match_frame, truth_by_frame  # noqa: E402
-from daemon.truth import Truth, load_truth  # noqa: E402
 
 CAMERAS = ("anterior", "posterior")
 

@@ -39,11 +39,11 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from daemon.curves import write_curve  # noqa: E402
 from daemon.errors import VegbotError  # noqa: E402
+from daemon.evaluate.curves import write_curve  # noqa: E402
+from daemon.evaluate.score import ObjectRecord, SelectionScore, object_records, score_selection  # noqa: E402
+from daemon.evaluate.truth import load_truth  # noqa: E402
 from daemon.events import read_events  # noqa: E402
-from daemon.score import ObjectRecord, SelectionScore, object_records, score_selection  # noqa: E402
-from daemon.truth import load_truth  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from daemon.sim.belt import BeltStrip, U8Image, shading_map, surroundings
 from daemon.sim.faults import Corruption
 from daemon.sim.geometry import Geometry
 from daemon.sim.kinds import Look, rotated
 from daemon.sim.layout import Placed, sprite_for
+from daemon.sim.surface import BeltStrip, U8Image, shading_map, surroundings
 from daemon.sim.worker import Outcome
 
 _NOISE_PATTERNS = 8

@@ -19,14 +19,14 @@ import numpy as np
 
 from daemon.sim import faults as camfaults
 from daemon.sim import lighting
-from daemon.sim.belt import BeltStrip
 from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.layout import Placed, lay_out
+from daemon.sim.records import Track, scene_toml, write_text_atomic, write_truth
 from daemon.sim.render import CameraRenderer, Scene
+from daemon.sim.surface import BeltStrip
 from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
-from daemon.sim.truth import Track, scene_toml, write_text_atomic, write_truth
 from daemon.sim.worker import BRUISE_TASK, Outcome, decide
 
 # Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).

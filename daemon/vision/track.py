@@ -16,10 +16,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import TrackConfig
-from daemon.detect import Blob
-from daemon.matching import greedy_pairs
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.detect import Blob
+from daemon.vision.matching import greedy_pairs
 
 
 @dataclass

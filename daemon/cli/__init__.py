@@ -45,16 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug detail to stderr")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    from daemon import commands
+    from daemon.cli import commands
 
     commands.add_subcommands(sub)
-    from daemon.sim.cli import add_subcommand as add_simulate
+    from daemon.cli.simulate import add_subcommand as add_simulate
 
     add_simulate(sub)
     from firmware_io.cli import add_subcommand as add_io
 
     add_io(sub)
-    from daemon.run_cmd import add_subcommand as add_run
+    from daemon.cli.run import add_subcommand as add_run
 
     add_run(sub)
     return parser

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from daemon.matching import greedy_pairs
-from daemon.truth import Truth
+from daemon.evaluate.truth import Truth
+from daemon.vision.matching import greedy_pairs
 
 DEFAULT_AFTER_MINUTE = 10.0
 DEFAULT_THRESHOLD = 0.5

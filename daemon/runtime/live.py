@@ -20,18 +20,18 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from daemon.audit import AuditLog, AuditRow
-from daemon.capture import Capture
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
-from daemon.learning import LearningStage
-from daemon.merge import EndOfStreams, Merger
-from daemon.paced import PacedFileSource
-from daemon.pipeline import CAMERAS, Pipeline
-from daemon.service import Notifier, watchdog_interval
-from daemon.sources import FrameSource, V4L2Source
-from daemon.track import TrackSummary
+from daemon.learn.stage import LearningStage
+from daemon.runtime.audit import AuditLog, AuditRow
+from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.runtime.sd_notify import Notifier, watchdog_interval
+from daemon.sources.capture import Capture
+from daemon.sources.merge import EndOfStreams, Merger
+from daemon.sources.paced import PacedFileSource
+from daemon.sources.source import FrameSource, V4L2Source
+from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.live")
 

@@ -8,7 +8,13 @@ import logging
 import time
 from collections.abc import Iterator
 
-from daemon.sources import Frame, FrameSource, ImageFolderSource, VideoFileSource, open_source
+from daemon.sources.source import (
+    Frame,
+    FrameSource,
+    ImageFolderSource,
+    VideoFileSource,
+    open_source,
+)
 
 log = logging.getLogger("vegbot.source")
 
@@ -29,7 +35,7 @@ class PacedFileSource(FrameSource):
                 "%s: file is %g fps, config says %g; playing at %g", path, file_fps, fps, self.fps
             )
         # Public so that a caller can put several sources on one time base (V4L2Source keeps its
-        # origin private; see daemon.capture.clock_origin).
+        # origin private; see daemon.sources.capture.clock_origin).
         self.t0 = time.monotonic()
 
     def __iter__(self) -> Iterator[Frame]:

@@ -55,8 +55,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not state:
         raise UsageError("--state-dir is required outside systemd (no $STATE_DIRECTORY)")
 
-    from daemon.live import run_live
-    from daemon.logsetup import setup_logging
+    from daemon.runtime.live import run_live
+    from daemon.runtime.logsetup import setup_logging
 
     setup_logging(verbose=getattr(args, "verbose", False))
     return run_live(cfg, Path(state), args.events)

@@ -10,15 +10,15 @@ from pathlib import Path
 
 import cv2
 
-from daemon.annotate import draw
-from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import DetectConfig, Point, TrackConfig
-from daemon.detect import Detector
 from daemon.errors import VegbotError
 from daemon.events import EventWriter
-from daemon.progress import Progress
-from daemon.sources import VideoFileSource, open_source
-from daemon.track import Tracker
+from daemon.runtime.progress import Progress
+from daemon.sources.source import VideoFileSource, open_source
+from daemon.vision.annotate import draw
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.detect import Detector
+from daemon.vision.track import Tracker
 
 
 @dataclass

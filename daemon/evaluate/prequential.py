@@ -1,14 +1,14 @@
 """Prequential score against the observer's own labels: what the daemon can know without ground
 truth. Each labelled track is judged by its last prediction made before its label (predict
 first, learn afterwards), over tracks predicted after a given belt time. The counts and rates are
-Table II's (daemon.score.AgreementScore), with the labels standing in for the truth."""
+Table II's (daemon.evaluate.score.AgreementScore), with the labels standing in for the truth."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from typing import Any
 
-from daemon.score import AgreementScore, tally
+from daemon.evaluate.score import AgreementScore, tally
 
 
 class PrequentialCounter:

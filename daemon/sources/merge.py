@@ -12,9 +12,9 @@ import threading
 import time
 from dataclasses import dataclass
 
-from daemon.capture import Capture
 from daemon.errors import SourceError
-from daemon.sources import Frame
+from daemon.sources.capture import Capture
+from daemon.sources.source import Frame
 
 
 class EndOfStreams(Exception):

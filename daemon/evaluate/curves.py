@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from daemon.score import DEFAULT_THRESHOLD, ObjectRecord
+from daemon.evaluate.score import DEFAULT_THRESHOLD, ObjectRecord
 
 AGAINST = ("removed", "target")
 

@@ -11,7 +11,7 @@ import threading
 import time
 from collections import deque
 
-from daemon.sources import Frame, FrameSource
+from daemon.sources.source import Frame, FrameSource
 
 log = logging.getLogger("vegbot.capture")
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daemon.export import INPUT, OUTPUT, session
-from daemon.modelstore import Manifest, ModelRefused, ModelStore
-from daemon.net import to_nchw
+from daemon.learn.export import INPUT, OUTPUT, session
+from daemon.learn.net import to_nchw
+from daemon.serve.modelstore import Manifest, ModelRefused, ModelStore
 
 log = logging.getLogger("vegbot.infer")
 

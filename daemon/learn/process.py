@@ -64,7 +64,7 @@ def _child_main(
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     parent = os.getppid()
     try:
-        from daemon.trainer import CheckpointError, ExportError, Trainer
+        from daemon.learn.trainer import CheckpointError, ExportError, Trainer
 
         trainer = Trainer(cfg, Path(state_dir))
         resumed = False

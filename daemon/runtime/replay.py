@@ -9,13 +9,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from daemon.config import Config
+from daemon.evaluate.prequential import PrequentialCounter
+from daemon.evaluate.score import AgreementScore
 from daemon.events import EventWriter
-from daemon.learning import LearningStage
-from daemon.pipeline import CAMERAS, Pipeline
-from daemon.prequential import PrequentialCounter
-from daemon.progress import Progress
-from daemon.score import AgreementScore
-from daemon.sources import Frame, Prefetcher, VideoFileSource, open_source
+from daemon.learn.stage import LearningStage
+from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.runtime.progress import Progress
+from daemon.sources.source import Frame, Prefetcher, VideoFileSource, open_source
 
 
 @dataclass

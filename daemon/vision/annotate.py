@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from daemon.config import Point
-from daemon.detect import Blob
+from daemon.vision.detect import Blob
 
 _ROI = (255, 200, 0)
 _BOX = (0, 255, 0)

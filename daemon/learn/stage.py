@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from daemon.config import LearnConfig
-from daemon.infer import InferenceThread, Prediction, Predictor
-from daemon.learner_proc import LearnerProcess
-from daemon.modelstore import ModelStore
-from daemon.net import prepare
-from daemon.track import TrackSummary
+from daemon.learn.net import prepare
+from daemon.learn.process import LearnerProcess
+from daemon.serve.infer import InferenceThread, Prediction, Predictor
+from daemon.serve.modelstore import ModelStore
+from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.learn")
 

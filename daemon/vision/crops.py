@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from daemon.detect import Blob
+from daemon.vision.detect import Blob
 
 
 def crop_object(image: np.ndarray, blob: Blob, size: int) -> np.ndarray:

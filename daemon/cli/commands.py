@@ -125,7 +125,7 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from daemon.replay import run_replay
+    from daemon.runtime.replay import run_replay
 
     cfg = load_config(args.config)
     if args.resume and not args.state_dir:
@@ -144,9 +144,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_score(args: argparse.Namespace) -> int:
+    from daemon.evaluate.score import score
+    from daemon.evaluate.truth import load_truth
     from daemon.events import read_events
-    from daemon.score import score
-    from daemon.truth import load_truth
 
     if args.after_minute < 0:
         raise ConfigError(f"--after-minute must be 0 or more, not {args.after_minute:g}")
@@ -174,7 +174,7 @@ def cmd_score(args: argparse.Namespace) -> int:
 def cmd_detect(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from daemon.detect_cmd import SingleCamera, run_detect
+    from daemon.cli.detect import SingleCamera, run_detect
 
     roi = _roi_arg(args.roi) if args.roi else None
     if args.config:
@@ -236,12 +236,12 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from daemon.curves import write_curve
+    from daemon.evaluate.curves import write_curve
+    from daemon.evaluate.score import object_records, score
+    from daemon.evaluate.truth import load_truth
     from daemon.events import read_events
-    from daemon.replay import run_replay
-    from daemon.score import object_records, score
+    from daemon.runtime.replay import run_replay
     from daemon.sim.scenario import SimOptions, simulate
-    from daemon.truth import load_truth
 
     with tempfile.TemporaryDirectory(prefix="vegbot-demo-") as tmp:
         folder = Path(args.keep) if args.keep else Path(tmp)

@@ -13,7 +13,7 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from daemon.net import ProduceNet
+from daemon.learn.net import ProduceNet
 
 INPUT = "crops"
 OUTPUT = "logits"

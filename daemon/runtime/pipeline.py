@@ -11,14 +11,14 @@ import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
-from daemon.belt import BeltFrame, BeltMotion
 from daemon.config import Config
-from daemon.crops import crop_object
-from daemon.detect import Detector
-from daemon.learning import LearningStage
+from daemon.learn.stage import LearningStage
 from daemon.observe import Observer
-from daemon.sources import Frame
-from daemon.track import Tracker, TrackSummary
+from daemon.sources.source import Frame
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.crops import crop_object
+from daemon.vision.detect import Detector
+from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
 

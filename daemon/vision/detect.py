@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from daemon.config import DetectConfig, Point
-from daemon.split import split_blob
+from daemon.vision.split import split_blob
 
 
 @dataclass(frozen=True)

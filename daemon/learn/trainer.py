@@ -22,10 +22,10 @@ from torch import nn
 
 from daemon.config import LearnConfig
 from daemon.errors import DataError
-from daemon.export import parity, to_onnx
-from daemon.memory import TrainingMemory
-from daemon.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
-from daemon.net import ProduceNet, build_net, to_nchw
+from daemon.learn.export import parity, to_onnx
+from daemon.learn.memory import TrainingMemory
+from daemon.learn.net import ProduceNet, build_net, to_nchw
+from daemon.serve.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
 
 log = logging.getLogger("vegbot.learn")
 

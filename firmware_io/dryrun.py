@@ -34,7 +34,7 @@ class DryRunBus:
             self._coils[address] = value
             self._writes.append((t, address, value))
         log.info("dry-run: coil %d %s", address, "on" if value else "off",
-                 extra={"coil": address, "value": value, "t_mono": t})
+                 extra={"COIL": address, "VALUE": int(value), "T_MONO": t})
 
     def write_coils(self, address: int, values: Sequence[bool]) -> None:
         for i, v in enumerate(values):

@@ -239,7 +239,7 @@ class IoProcess:
                 if proc.stdin is not None:
                     proc.stdin.close()
             log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s",
-                      proc.pid, rc, backoff, extra={"io_event": "io_process_died"})
+                      proc.pid, rc, backoff, extra={"IO_EVENT": "io_process_died"})
             time.sleep(backoff)
             backoff = min(backoff * 2, 5.0)
             with self._lock:
@@ -294,7 +294,7 @@ def _reemit(d: dict[str, Any], pid: int) -> None:
         **d.get("extra", {}), "name": d["name"], "levelno": d["levelno"],
         "levelname": d["levelname"], "msg": d["msg"], "args": None, "created": created,
         "msecs": (created - int(created)) * 1000, "exc_text": d.get("exc_text"),
-        "io_pid": pid,
+        "IO_PID": pid,
     })
     lg.handle(rec)
 

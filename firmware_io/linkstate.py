@@ -40,7 +40,7 @@ class LinkMonitor:
             log.warning(
                 "I/O link down: %s; retrying every %g..%g s, coils forced off on reconnect",
                 error, self.backoff_min_s, self.backoff_max_s,
-                extra={"io_target": self.name, "io_event": "outage_start", "io_error": error},
+                extra={"IO_TARGET": self.name, "IO_EVENT": "outage_start", "IO_ERROR": error},
             )
             return now
         self._attempts += 1
@@ -55,8 +55,8 @@ class LinkMonitor:
         log.info(
             "I/O link restored after %.3f s (%d failed attempts); all coils written off",
             took, self._attempts,
-            extra={"io_target": self.name, "io_event": "outage_end", "io_outage_s": took,
-                   "io_attempts": self._attempts},
+            extra={"IO_TARGET": self.name, "IO_EVENT": "outage_end", "IO_OUTAGE_S": took,
+                   "IO_ATTEMPTS": self._attempts},
         )
 
     def refused(self, now: float, error: str) -> float:
@@ -69,7 +69,7 @@ class LinkMonitor:
             self._ref_delay = 0.0
             log.warning(
                 "I/O module refuses writes: %s", error,
-                extra={"io_target": self.name, "io_event": "refusal_start", "io_error": error},
+                extra={"IO_TARGET": self.name, "IO_EVENT": "refusal_start", "IO_ERROR": error},
             )
         self._ref_delay = min(self.backoff_max_s, max(self.backoff_min_s, self._ref_delay * 2))
         return now + self._ref_delay
@@ -81,6 +81,6 @@ class LinkMonitor:
         log.info(
             "I/O module accepts writes again after %d exception replies in %.3f s",
             self._refusals, now - self._refusing_since,
-            extra={"io_target": self.name, "io_event": "refusal_end",
-                   "io_refusals": self._refusals},
+            extra={"IO_TARGET": self.name, "IO_EVENT": "refusal_end",
+                   "IO_REFUSALS": self._refusals},
         )

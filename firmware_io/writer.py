@@ -210,7 +210,7 @@ class Writer:
         error = set_realtime(prio)
         if error:
             log.warning("I/O writer runs without real-time priority %d: %s", prio, error,
-                        extra={"io_event": "no_realtime"})
+                        extra={"IO_EVENT": "no_realtime"})
         else:
             log.info("I/O writer at real-time priority SCHED_FIFO %d", prio)
 
@@ -301,8 +301,8 @@ class Writer:
                 self._stats["forced_off"] += 1
             safety_log.warning(
                 "%s forced off after %.0f ms: %s", lane.label(), held, ev.reason,
-                extra={"lane": lane.index, "coil": lane.coil, "io_event": "forced_off",
-                       "io_reason": ev.reason},
+                extra={"LANE": lane.index, "COIL": lane.coil, "IO_EVENT": "forced_off",
+                       "IO_REASON": ev.reason},
             )
             self._write_off([lane], "forced off")
 
@@ -313,7 +313,7 @@ class Writer:
             with self._cond:
                 self._stats["late_skipped"] += 1
             log.warning("%s pulse skipped: %.1f ms late", lane.label(), (edge - ev.t) * 1000,
-                        extra={"lane": lane.index, "coil": lane.coil, "io_event": "late"})
+                        extra={"LANE": lane.index, "COIL": lane.coil, "IO_EVENT": "late"})
             return
         if lane.on:
             lane.until = max(lane.until, ev.until)
@@ -326,7 +326,7 @@ class Writer:
             safety_log.warning(
                 "%s pulse refused: duty cap %.0f %% of %g s used up", lane.label(),
                 self._cfg.max_duty * 100, self._cfg.duty_window_s,
-                extra={"lane": lane.index, "coil": lane.coil, "io_event": "duty_limited"})
+                extra={"LANE": lane.index, "COIL": lane.coil, "IO_EVENT": "duty_limited"})
             return
         self._maybe_on = True  # before the write: a timed-out write may still have landed
         if not self._write([lane], True):
@@ -452,7 +452,7 @@ class Writer:
         self._link.link_ok(time.monotonic())
         if first:
             log.info("I/O ready on %s: %d lanes written off", self._bus.name, len(doubt),
-                     extra={"io_target": self._bus.name, "io_event": "ready"})
+                     extra={"IO_TARGET": self._bus.name, "IO_EVENT": "ready"})
 
     def _shutdown(self) -> None:
         with self._cond:
@@ -466,7 +466,7 @@ class Writer:
             # Loud only if a coil we turned on may still be on; otherwise nothing changed.
             level = logging.ERROR if self._maybe_on else logging.WARNING
             log.log(level, "I/O stop: could not confirm coils off (%s); the module's own "
-                    "watchdog must switch them off", exc, extra={"io_event": "stop_unconfirmed"})
+                    "watchdog must switch them off", exc, extra={"IO_EVENT": "stop_unconfirmed"})
         finally:
             self._bus.close()
             with self._cond:
@@ -486,7 +486,7 @@ class Writer:
         with self._cond:
             self._stats["stop_all_off_confirmed"] += 1
         log.info("I/O stopped on %s: all coils off", self._bus.name,
-                 extra={"io_target": self._bus.name, "io_event": "stopped"})
+                 extra={"IO_TARGET": self._bus.name, "IO_EVENT": "stopped"})
 
 
 def set_realtime(prio: int) -> str | None:

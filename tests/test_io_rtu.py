@@ -83,7 +83,7 @@ def test_silent_line_is_one_outage(line: tuple[SimIoDevice, str],
         assert "no reply" in out.health()["last_error"]
         dev.go_silent(False)
         assert wait_for(lambda: out.health()["connected"], 3)
-    events = [getattr(r, "io_event", None) for r in caplog.records]
+    events = [getattr(r, "IO_EVENT", None) for r in caplog.records]
     assert events.count("outage_start") == 1 and events.count("outage_end") == 1
 
 

@@ -36,7 +36,7 @@ def io(sim: SimIoDevice) -> Iterator[tuple[Outputs, SimIoDevice, IoConfig]]:
 
 
 def link_records(caplog: pytest.LogCaptureFixture, event: str) -> list[logging.LogRecord]:
-    return [r for r in caplog.records if getattr(r, "io_event", None) == event]
+    return [r for r in caplog.records if getattr(r, "IO_EVENT", None) == event]
 
 
 def longest_span_ms(dev: SimIoDevice, coils: tuple[int, ...]) -> float:

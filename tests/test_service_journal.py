@@ -31,6 +31,19 @@ assert setup_logging() == "journal"
 log = logging.getLogger("vegbot.live")
 log.info("object 12 kept", extra={{"TRACK": 12, "REMOVED": 0, "CAMERA": "anterior"}})
 log.warning("/dev/video2: camera stopped delivering frames", extra={{"CAMERA": "posterior"}})
+# firmware_io: a link episode logged in this process, and a dry-run coil write logged inside
+# the I/O process and re-emitted here (the path every I/O-process record takes).
+from firmware_io.config import IoConfig
+from firmware_io.linkstate import LinkMonitor
+from firmware_io.outputs import open_outputs
+link = LinkMonitor("tcp 192.0.2.1:502", 0.02, 2.0)
+link.link_failed(1.0, "connection refused")
+link.link_ok(1.5)
+out = open_outputs(IoConfig(backend="dry-run", writer="process", lanes=(7,)))
+assert out.wait_ready(10)
+out.pulse(0, ms=5)
+assert out.wait_idle(10)
+out.close()
 '
 sleep 0.3
 journalctl --no-pager -o verbose SYSLOG_IDENTIFIER=vegbot
@@ -60,6 +73,14 @@ def test_structured_fields_reach_the_journal() -> None:
         assert f"    {field}\n" in out, out
     assert "CAMERA=posterior" in out and "PRIORITY=4" in out  # warning -> syslog "warning"
     assert "LOGGER=vegbot.live" in out
+    # firmware_io's fields, from this process and from the I/O process (journald would drop
+    # lower-case names without a word).
+    for field in ("IO_EVENT=outage_start", "IO_TARGET=tcp 192.0.2.1:502",
+                  "IO_ERROR=connection refused", "IO_EVENT=outage_end", "IO_ATTEMPTS=1",
+                  "COIL=7", "VALUE=1", "VALUE=0", "LOGGER=vegbot.io.dryrun"):
+        assert f"    {field}\n" in out, field
+    assert "    IO_PID=" in out and "    IO_OUTAGE_S=0.5\n" in out
+    assert "io_event" not in out.lower().replace("io_event=", "")
 
 
 def test_outside_systemd_it_is_stderr() -> None:

@@ -5,12 +5,12 @@ radius of the circumscribing circle, 64x64 crops)."""
 
 from __future__ import annotations
 
-import tomllib
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from daemon.checked import Table
+from checkedtoml import Table, TableError, load_toml
 from daemon.errors import ConfigError
 
 DIRECTIONS = ("+x", "-x", "+y", "-y")
@@ -136,7 +136,7 @@ class Config:
 
     def resolve_source(self, source: str) -> str:
         """Relative file paths are relative to the config file, so a scene travels as a folder."""
-        if source.startswith("/dev/") or source.isdigit() or self.path is None:
+        if is_device(source) or self.path is None:
             return source
         p = Path(source)
         return str(p if p.is_absolute() else self.path.parent / p)
@@ -145,15 +145,9 @@ class Config:
 def load_config(path: str | Path) -> Config:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{p}: cannot read config file: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        data = load_toml(p)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
     try:
         return parse_config(data, p)
     except ConfigError as e:
@@ -161,6 +155,13 @@ def load_config(path: str | Path) -> Config:
 
 
 def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
+    try:
+        return _parse(data, path)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _parse(data: dict[str, Any], path: Path | None) -> Config:
     root = Table(data, "")
     belt = _belt(root.table("belt", required=True))
     cameras = _cameras(root.table("cameras", required=True))
@@ -176,7 +177,49 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         io=_io(root),
     )
     root.check_unused()
+    _check_distinct_cameras(cfg)
     return cfg
+
+
+def schema_keys() -> set[str]:
+    """Every key a config may hold ("learn.lr", "io.lanes[].coil"), as the readers ask for
+    them: a config with every table present is read, and the readers record what they read."""
+    from checkedtoml import recording
+
+    sample = {
+        "belt": {},
+        "cameras": {"distance_cm": 90.0, "px_per_cm": 4.9, "anterior": {"source": "a.mp4"},
+                    "posterior": {"source": "p.mp4"}},
+        "io": {"lanes": [{"coil": 0, "name": "left"}]},
+    }
+    with recording() as keys:
+        _parse(sample, None)
+    return keys
+
+
+def is_device(source: str) -> bool:
+    """A V4L2 camera (anything under /dev/, or a bare index), not recorded footage."""
+    return source.startswith("/dev/") or source.isdigit()
+
+
+def _device_identity(source: str) -> str:
+    """The node a camera source ends at: /dev/v4l/by-id/... links resolve to /dev/videoN, and a
+    bare index N is /dev/videoN."""
+    if source.isdigit():
+        source = f"/dev/video{int(source)}"
+    return os.path.realpath(source)
+
+
+def _check_distinct_cameras(cfg: Config) -> None:
+    """Two cameras on one device would both read the same frames (or one would find it busy):
+    every object would be "kept" and nothing learned. Recorded footage may be shared (tests)."""
+    a, p = cfg.cameras.anterior.source, cfg.cameras.posterior.source
+    if is_device(a) and is_device(p) and _device_identity(a) == _device_identity(p):
+        same = _device_identity(a)
+        raise ConfigError(
+            f"cameras.posterior.source: {p!r} is the same device as cameras.anterior.source "
+            f"{a!r} ({same}); each camera needs its own"
+        )
 
 
 def _belt(t: Table) -> BeltConfig:
@@ -339,10 +382,8 @@ def _learn(t: Table) -> LearnConfig:
 def _io(root: Table) -> Any:
     if not root.has("io"):
         return None
-    # firmware_io validates its own table so that pymodbus details stay inside that package.
-    from firmware_io.config import IoConfigError, parse_io_config
+    # firmware_io validates its own table so that pymodbus details stay inside that package;
+    # its IoConfigError is a TableError, which parse_config turns into ConfigError.
+    from firmware_io.config import parse_io_config
 
-    try:
-        return parse_io_config(root.raw("io"), "io")
-    except IoConfigError as e:
-        raise ConfigError(str(e)) from None
+    return parse_io_config(root.raw("io"), "io")

@@ -7,15 +7,15 @@ allowed (the daemon prints it and exits 78, EX_CONFIG).
 
 from __future__ import annotations
 
-import difflib
-import math
 import os
 import stat
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
+
+from checkedtoml import Table, TableError, load_toml, num
+from checkedtoml import describe as _describe
 
 BACKENDS = ("tcp", "rtu", "dry-run", "sim")
 WRITERS = ("process", "thread")
@@ -26,7 +26,7 @@ MAX_COIL = 65535
 DEFAULT_LANES = (0, 1, 2, 3)
 
 
-class IoConfigError(ValueError):
+class IoConfigError(TableError):
     """A bad `[io]` table; str() is one line naming the key."""
 
 
@@ -83,106 +83,19 @@ class IoConfig:
         return "dry-run"
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"{str(value).lower()} (a boolean)"
-    if isinstance(value, str):
-        return f'"{value}" (a string)'
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        return "an array"
-    return repr(value)
-
-
-def _num(value: Any) -> str:
-    return f"{value:g}" if isinstance(value, float) else str(value)
-
-
-class _Reader:
-    """Reads one table, remembering which keys were used so leftovers are errors."""
-
-    def __init__(self, table: Mapping[str, Any], where: str) -> None:
-        if not isinstance(table, Mapping):
-            raise IoConfigError(f"{where}: {_describe(table)} is not a table")
-        self.table = table
-        self.where = where
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.where}.{name}"
-
-    def has(self, name: str) -> bool:
-        return name in self.table
-
-    def raw(self, name: str) -> Any:
-        self.used.add(name)
-        return self.table.get(name)
-
-    def number(
-        self, name: str, default: float, lo: float, hi: float, *, integer: bool = False,
-        lo_open: bool = False,
-    ) -> Any:
-        value = self.raw(name)
-        if value is None:
-            return default
-        kind = "an integer" if integer else "a number"
-        allowed = f"{'(' if lo_open else ''}{_num(lo)}..{_num(hi)}"
-        ok_type = isinstance(value, int) if integer else isinstance(value, int | float)
-        if isinstance(value, bool) or not ok_type:
-            raise IoConfigError(f"{self.key(name)}: {_describe(value)} is not {kind} {allowed}")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise IoConfigError(f"{self.key(name)}: {value} is not a finite number {allowed}")
-        if value < lo or value > hi or (lo_open and value <= lo):
-            raise IoConfigError(f"{self.key(name)}: {_num(value)} is out of range {allowed}")
-        return value if integer else float(value)
-
-    def choice(self, name: str, default: Any, allowed: tuple[Any, ...]) -> Any:
-        value = self.raw(name)
-        if value is None:
-            return default
-        if isinstance(value, bool) or value not in allowed:
-            names = ", ".join(f'"{a}"' if isinstance(a, str) else str(a) for a in allowed)
-            raise IoConfigError(f"{self.key(name)}: {_describe(value)} is not one of {names}")
-        return value
-
-    def string(self, name: str, default: str | None, what: str) -> str | None:
-        value = self.raw(name)
-        if value is None:
-            return default
-        if not isinstance(value, str) or not value.strip():
-            raise IoConfigError(f"{self.key(name)}: {_describe(value)} is not {what}")
-        return value
-
-    def check_unused(self, known: tuple[str, ...]) -> None:
-        for name in self.table:
-            if name in self.used:
-                continue
-            hint = difflib.get_close_matches(name, known, n=1)
-            also = f'; did you mean "{hint[0]}"?' if hint else ""
-            raise IoConfigError(
-                f"{self.key(name)}: unknown key{also} (known: {', '.join(known)})"
-            )
-
-
-_KNOWN = (
-    "backend", "writer", "host", "port", "device", "baudrate", "parity", "stopbits", "unit_id",
-    "timeout_ms", "pulse_ms", "valve_response_ms", "max_on_ms", "max_duty", "duty_window_s",
-    "reconnect_min_ms", "reconnect_max_ms", "keepalive_ms", "realtime_priority",
-    "lanes",
-)
-_LANE_KEYS = ("coil", "name")
+class _IoTable(Table):
+    error = IoConfigError
 
 
 def _lane(item: Any, key: str) -> tuple[int, str]:
     """One lane: a bare coil address, or a table {coil = N, name = "..."}."""
     if isinstance(item, Mapping):
-        r = _Reader(item, key)
+        r = _IoTable(item, key)
         if not r.has("coil"):
             raise IoConfigError(f"{key}.coil: missing; each lane needs its coil address 0..65535")
         coil = r.number("coil", 0, 0, MAX_COIL, integer=True)
         name = r.string("name", "", "a non-empty string") or ""
-        r.check_unused(_LANE_KEYS)
+        r.check_unused()
         return coil, name
     if isinstance(item, bool) or not isinstance(item, int):
         raise IoConfigError(
@@ -193,8 +106,8 @@ def _lane(item: Any, key: str) -> tuple[int, str]:
     return item, ""
 
 
-def _lanes(r: _Reader, backend: str) -> tuple[tuple[int, ...], tuple[str, ...]]:
-    value = r.raw("lanes")
+def _lanes(r: Table, backend: str) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    value = r.raw("lanes", None)
     key = r.key("lanes")
     if value is None:
         if backend in ("tcp", "rtu"):
@@ -230,7 +143,7 @@ def parse_io_config(
     check_paths also requires the serial device to exist now, as a character device; the
     CLI asks for that, a daemon that must ride out a late USB adapter may not.
     """
-    r = _Reader(table, where)
+    r = _IoTable(table, where)
     d = IoConfig()
     backend = r.choice("backend", d.backend, BACKENDS)
     host = r.string("host", "127.0.0.1", "a host name or IP address")
@@ -272,21 +185,21 @@ def parse_io_config(
                                    integer=True),
     )
     lanes, names = _lanes(r, backend)
-    r.check_unused(_KNOWN)
+    r.check_unused()
     _check_relations(r, cfg)
     return replace(cfg, lanes=lanes, lane_names=names)
 
 
-def _check_relations(r: _Reader, cfg: IoConfig) -> None:
+def _check_relations(r: Table, cfg: IoConfig) -> None:
     if cfg.pulse_ms > cfg.max_on_ms:
         raise IoConfigError(
-            f"{r.key('pulse_ms')}: {_num(cfg.pulse_ms)} is longer than "
-            f"{r.key('max_on_ms')} = {_num(cfg.max_on_ms)}; a pulse would always be cut"
+            f"{r.key('pulse_ms')}: {num(cfg.pulse_ms)} is longer than "
+            f"{r.key('max_on_ms')} = {num(cfg.max_on_ms)}; a pulse would always be cut"
         )
     if cfg.reconnect_max_ms < cfg.reconnect_min_ms:
         raise IoConfigError(
-            f"{r.key('reconnect_max_ms')}: {_num(cfg.reconnect_max_ms)} is below "
-            f"{r.key('reconnect_min_ms')} = {_num(cfg.reconnect_min_ms)}"
+            f"{r.key('reconnect_max_ms')}: {num(cfg.reconnect_max_ms)} is below "
+            f"{r.key('reconnect_min_ms')} = {num(cfg.reconnect_min_ms)}"
         )
 
 
@@ -310,16 +223,55 @@ def load_io_config(
     """Read the `[io]` table of a TOML file; file and syntax errors are IoConfigError too."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise IoConfigError(f"{p}: config file does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise IoConfigError(f"{p}: cannot read config file: {exc}") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise IoConfigError(f"{p}: not valid TOML: {exc}") from None
+        doc = load_toml(p)
+    except TableError as exc:
+        raise IoConfigError(str(exc)) from None
     table = doc.get(section, {})
     if not isinstance(table, dict):
         raise IoConfigError(f"{p}: {section}: {_describe(table)} is not a table")
     return parse_io_config(table, section, check_paths=check_paths)
+
+
+def _has_cap_sys_nice() -> bool:
+    """CAP_SYS_NICE (bit 23) in this process' effective set: SCHED_FIFO at any priority."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("CapEff:"):
+                    return bool(int(line.split()[1], 16) >> 23 & 1)
+    except OSError:
+        pass
+    return False
+
+
+def resource_infinity() -> int:
+    import resource
+
+    return int(resource.RLIM_INFINITY)
+
+
+def check_realtime_grantable(
+    cfg: IoConfig,
+    where: str = "io",
+    *,
+    limit: int | None = None,
+    privileged: bool | None = None,
+) -> None:
+    """Refuse a realtime_priority this process could never get: above its RLIMIT_RTPRIO (under
+    systemd, the unit's LimitRTPRIO=) without CAP_SYS_NICE. The writer would otherwise warn and
+    run at the normal scheduler, with pulse edges late by whatever the CPU is doing."""
+    prio = cfg.realtime_priority
+    if prio == 0:
+        return
+    if limit is None:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_RTPRIO)[1]  # the soft one may be raised to it
+    if privileged is None:
+        privileged = _has_cap_sys_nice()
+    if privileged or limit == resource_infinity() or prio <= limit:
+        return
+    raise IoConfigError(
+        f"{where}.realtime_priority: {prio} is above the realtime priority this service may use "
+        f"({limit}: the unit's LimitRTPRIO=); lower it or raise LimitRTPRIO"
+    )

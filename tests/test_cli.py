@@ -36,7 +36,7 @@ def test_check_config_good_and_bad(tmp_path, sim_minute):
     assert r.returncode == 0 and "ok" in r.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text((sim_minute / "scene.toml").read_text().replace("fps = 30.0", "fps = 0"))
-    one_line_error(vegbot("check-config", str(bad)), 78, "cameras.fps", "greater than 0")
+    one_line_error(vegbot("check-config", str(bad)), 78, "cameras.fps", "0 is out of range (0..240")
     bad.write_text((sim_minute / "scene.toml").read_text() + "\n[detect]\nhistroy = 5\n")
     one_line_error(vegbot("check-config", str(bad)), 78, "detect.histroy: unknown key")
 

@@ -46,16 +46,19 @@ def test_scene_contract_loads_with_paper_defaults(tmp_path):
     [
         (("[belt]", "[belt]\nspeed = 3"), "belt.speed: unknown key"),
         (("[cameras]", "[camera]\nfps = 1\n[cameras]"), "camera: unknown key"),
-        (('direction = "+x"', 'direction = "left"'), "belt.direction: 'left' is not one of"),
-        (("fps = 30.0", "fps = -2"), "cameras.fps: -2 must be greater than 0"),
-        (("fps = 30.0", 'fps = "fast"'), "cameras.fps: 'fast' is not a number"),
-        (("px_per_cm = 4.9", "px_per_cm = 5000.0"), "cameras.px_per_cm: 5000 is above"),
+        (('direction = "+x"', 'direction = "left"'),
+         'belt.direction: "left" (a string) is not one of "+x"'),
+        (("fps = 30.0", "fps = -2"), "cameras.fps: -2 is out of range (0..240]"),
+        (("fps = 30.0", 'fps = "fast"'), 'cameras.fps: "fast" (a string) is not a number'),
+        (("px_per_cm = 4.9", "px_per_cm = 5000.0"),
+         "cameras.px_per_cm: 5000 is out of range (0..1000]"),
         (("distance_cm = 90.0\n", ""), "cameras.distance_cm: required key is missing"),
         (("roi = [0, 60, 640, 420]", "roi = [0, 60, 640]"), "cameras.anterior.roi:"),
         (("roi = [0, 60, 640, 420]", "roi = [640, 60, 0, 420]"), "needs 0 <= x0 < x1"),
         (("roi = [0, 60, 640, 420]", "roi = [[1, 2], [3, 4]]"), "at least 3 points"),
-        (("[belt]", "[detect]\nscale = 0.0\n[belt]"), "detect.scale: 0 must be greater than 0.05"),
-        (("[belt]", "[track]\nmin_hits = true\n[belt]"), "track.min_hits: True is not an integer"),
+        (("[belt]", "[detect]\nscale = 0.0\n[belt]"), "detect.scale: 0 is out of range (0.05..1]"),
+        (("[belt]", "[track]\nmin_hits = true\n[belt]"),
+         "track.min_hits: true (a boolean) is not an integer 1..300"),
         (("[belt]", "[observe]\ntolerence = 1\n[belt]"), "observe.tolerence: unknown key"),
     ],
 )
@@ -80,4 +83,7 @@ def test_missing_and_malformed_files(tmp_path):
 def test_unknown_key_lists_the_known_ones():
     with pytest.raises(ConfigError) as e:
         parse_config({"belt": {"sped_cm_s": 1}, "cameras": {}})
-    assert str(e.value) == "belt.sped_cm_s: unknown key (known keys here: direction, speed_cm_s)"
+    assert str(e.value) == (
+        'belt.sped_cm_s: unknown key; did you mean "speed_cm_s"? '
+        "(known keys here: direction, speed_cm_s)"
+    )

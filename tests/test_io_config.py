@@ -125,7 +125,7 @@ def test_check_paths_needs_an_existing_character_device(tmp_path: Path) -> None:
 
 
 def test_load_io_config_reports_file_and_syntax(tmp_path: Path) -> None:
-    with pytest.raises(IoConfigError, match="config file does not exist"):
+    with pytest.raises(IoConfigError, match="config file not found"):
         load_io_config(tmp_path / "none.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("[io\nbackend = 1\n")

@@ -45,12 +45,26 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def check_unit_grants(io: object, path: str) -> None:
+    from daemon.errors import ConfigError
+    from firmware_io.config import IoConfig, IoConfigError, check_realtime_grantable
+
+    assert isinstance(io, IoConfig)
+    try:
+        check_realtime_grantable(io)
+    except IoConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from daemon.config import load_config
 
     # The config is checked before anything else is opened or logged, so a bad one costs one
     # line on stderr and exit 78.
     cfg = load_config(args.config)
+    if cfg.io is not None and os.environ.get("INVOCATION_ID"):
+        # Started by systemd: this process' RLIMIT_RTPRIO is the unit's LimitRTPRIO=.
+        check_unit_grants(cfg.io, args.config)
     state = args.state_dir or os.environ.get("STATE_DIRECTORY", "").split(":")[0]
     if not state:
         raise UsageError("--state-dir is required outside systemd (no $STATE_DIRECTORY)")

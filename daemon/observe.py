@@ -28,6 +28,7 @@ class ObserveStats:
     orphans: int = 0  # posterior objects with no anterior origin (never labelled)
     merged: int = 0  # kept objects found inside a merged blob already claimed by a neighbour
     stitched: int = 0  # anterior tracks joined to an earlier track of the same object
+    blind: int = 0  # objects left unlabelled: they passed while the posterior camera was gone
 
 
 @dataclass
@@ -51,6 +52,16 @@ class Observer:
     _offsets: deque[float] = field(default_factory=lambda: deque(maxlen=9))
     # Tracks labelled since the last drain_labelled(), with the label: the learner's input.
     labelled: list[tuple[TrackSummary, bool]] = field(default_factory=list)
+    # Odometer spans (cm) the posterior camera did not see (unplugged, reopening): no object
+    # that passed it then can be called "removed". Bounded: only recent spans can matter.
+    blind_spans: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    # Anterior tracks dropped unlabelled since the last drain_unlabelled().
+    unlabelled: list[TrackSummary] = field(default_factory=list)
+
+    def blind(self, odo_from: float, odo_to: float) -> None:
+        """The posterior camera saw nothing while the belt ran from odo_from to odo_to."""
+        if odo_to > odo_from:
+            self.blind_spans.append((odo_from, odo_to))
 
     def add_anterior(self, track: TrackSummary) -> None:
         for i, other in enumerate(self.pending):
@@ -88,6 +99,11 @@ class Observer:
                 events.append(self._label(a, False, frame, t, match, moved))
                 continue
             if self._due(a):
+                if self._unseen(a):
+                    self.pending.remove(a)
+                    self.unlabelled.append(a)
+                    self.stats.blind += 1
+                    continue
                 events.append(self._label(a, True, frame, t, None, False))
         self._prune(confirmed)
         return events
@@ -125,6 +141,18 @@ class Observer:
         strict match can no longer come, so a looser one may be taken, or none at all."""
         along = self.belt.confirmed_odometer() - a.mark_cm - self.distance_cm - self.offset_cm
         return along > self.posterior_half_view_cm + a.radius_cm + self.settle_cm
+
+    def _unseen(self, a: TrackSummary) -> bool:
+        """Some of its passage through the posterior view fell in a blind span: its absence
+        there proves nothing."""
+        centre = a.mark_cm + self.distance_cm + self.offset_cm
+        lo = centre - self.posterior_half_view_cm - a.radius_cm
+        hi = centre + self.posterior_half_view_cm + a.radius_cm
+        return any(b0 < hi and b1 > lo for b0, b1 in self.blind_spans)
+
+    def drain_unlabelled(self) -> list[TrackSummary]:
+        out, self.unlabelled = self.unlabelled, []
+        return out
 
     def _distance(self, a: TrackSummary, p: TrackSummary) -> float:
         along = p.mark_cm - self.distance_cm - a.mark_cm - self.offset_cm

@@ -3,6 +3,7 @@ verify exits 0 on directives it ignores, so an empty stderr is the real check (N
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -66,3 +67,50 @@ def test_unit_declares_the_contract() -> None:
     ):
         assert needed in lines, needed
     assert any(line.startswith("WatchdogSec=") for line in lines)
+
+
+def test_unit_survives_a_pulled_cable() -> None:
+    """A camera missing at start exits 66 and is restarted: never a start limit that would leave
+    the unit failed for good (a camera lost while running is reopened in process)."""
+    lines = UNIT.read_text().splitlines()
+    assert "StartLimitIntervalSec=0" in lines
+    assert not any(line.startswith("StartLimitBurst=") for line in lines)
+    assert "Restart=on-failure" in lines and "RestartPreventExitStatus=78" in lines
+
+
+@needs_analyze
+def test_security_exposure_at_most_1_5(tmp_path: Path) -> None:
+    r = subprocess.run(
+        ["systemd-analyze", "security", "--offline=yes", str(UNIT)],
+        capture_output=True, text=True, timeout=60,
+    )
+    m = re.search(r"Overall exposure level for vegbot\.service: (\d+\.\d)", r.stdout)
+    if m is None:
+        pytest.skip(f"this systemd-analyze has no offline security: {r.stderr.strip()[:200]}")
+    assert float(m.group(1)) <= 1.5, r.stdout
+    for needed in ("PrivateMounts=yes", "IPAddressDeny=any", "SystemCallFilter=~@privileged"):
+        assert needed in UNIT.read_text().splitlines(), needed
+
+
+@needs_analyze
+def test_unit_with_the_io_dropin_verifies_clean(tmp_path: Path) -> None:
+    unit = _copy(tmp_path)
+    dropin = tmp_path / "vegbot.service.d"
+    dropin.mkdir()
+    (dropin / "io-address.conf").write_text("[Service]\nIPAddressAllow=192.0.2.10\n")
+    r = _verify(unit)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    (dropin / "io-address.conf").write_text("[Service]\nIPAddressAllow=modbus-host\n")
+    r = _verify(unit)  # the drop-in is read: a host name is not an address
+    assert "modbus-host" in r.stderr, r.stderr
+
+
+def test_example_priority_is_granted_by_the_unit() -> None:
+    """io.realtime_priority above LimitRTPRIO is refused at start (exit 78): the shipped pair
+    must agree."""
+    from daemon.config import load_config
+
+    limit = [int(line.split("=", 1)[1]) for line in UNIT.read_text().splitlines()
+             if line.startswith("LimitRTPRIO=")]
+    cfg = load_config(UNIT.parent / "vegbot.toml.example")
+    assert limit and cfg.io is not None and 0 < cfg.io.realtime_priority <= limit[0]

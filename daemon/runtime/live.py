@@ -27,10 +27,11 @@ from daemon.learn.stage import LearningStage
 from daemon.runtime.audit import AuditLog, AuditRow
 from daemon.runtime.pipeline import CAMERAS, Pipeline
 from daemon.runtime.sd_notify import Notifier, watchdog_interval
-from daemon.sources.capture import Capture
+from daemon.sources.capture import Capture, outages_text
 from daemon.sources.merge import EndOfStreams, Merger
 from daemon.sources.paced import PacedFileSource
-from daemon.sources.source import FrameSource, V4L2Source
+from daemon.sources.reopen import ReopeningCamera
+from daemon.sources.source import FrameSource
 from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.live")
@@ -46,11 +47,12 @@ class AuditError(VegbotError):
     exit_code = EX_IOERR
 
 
-def open_live_source(source: str, fps: float) -> FrameSource:
+def open_live_source(source: str, fps: float, camera: str = "") -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
-    otherwise recorded footage played at its real rate."""
+    reopened by its stable name if it is lost; otherwise recorded footage played at its real
+    rate."""
     if source.startswith("/dev/") or source.isdigit():
-        return V4L2Source(source, fps)
+        return ReopeningCamera(source, fps, camera=camera)
     return PacedFileSource(source, fps)
 
 
@@ -183,6 +185,7 @@ class LiveDaemon:
         self.started = False  # from here on the capture threads own (and close) the sources
         self._watchdog_s = watchdog_interval()
         self._pinged_frames = 0
+        self._polls_at_ping = 0
         self._next_ping = 0.0
         self._status_at = (time.monotonic(), 0)
 
@@ -219,12 +222,15 @@ class LiveDaemon:
 
     def _maybe_ping(self) -> None:
         # Only a loop that has processed frames since the last ping earns one: a hung pipeline
-        # or a stuck merge then gets the unit restarted by systemd.
+        # or a stuck merge then gets the unit restarted by systemd. While a camera is being
+        # reopened, the merge loop turning is progress enough (both may be gone).
         frames, now = self.processor.stats.frames, time.monotonic()
+        polls = self.merger.polls
         if not self.ready or self._watchdog_s is None or now < self._next_ping:
             return
-        if frames > self._pinged_frames:
-            self._pinged_frames = frames
+        waiting = bool(self.merger.gone()) and polls > self._polls_at_ping
+        if frames > self._pinged_frames or waiting:
+            self._pinged_frames, self._polls_at_ping = frames, polls
             self._next_ping = now + self._watchdog_s
             self.notifier.watchdog()
 
@@ -243,7 +249,8 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
-        return line
+        gone = outages_text(self.captures)
+        return f"{line}; {gone}" if gone else line
 
     def dropped(self) -> int:
         return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late
@@ -312,7 +319,7 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     try:
         for name in CAMERAS:
             path = cfg.resolve_source(getattr(cfg.cameras, name).source)
-            sources[name] = open_live_source(path, cfg.cameras.fps)
+            sources[name] = open_live_source(path, cfg.cameras.fps, name)
     except BaseException:
         for src in sources.values():
             src.close()

@@ -21,6 +21,9 @@ from daemon.vision.detect import Detector
 from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
+# A posterior gap longer than this (camera unplugged and reopened, or stalled) makes its span of
+# belt blind to the observer. Longer than a queue's worth of dropped frames (~0.27 s live).
+GAP_S = 0.5
 
 
 @dataclass
@@ -47,6 +50,7 @@ class Pipeline:
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
+        self._last_posterior_odo: float | None = None
         self.observer = Observer(
             self.cfg.observe,
             self.cfg.cameras.distance_cm,
@@ -104,9 +108,17 @@ class Pipeline:
                 self.learning.on_anterior_frame(frame.index, t)
         self._finished(update.finished, frame.index, t)
         if name == "posterior":
+            self._posterior_gap(t)
             self._last_posterior = (frame.index, t)
             events += self.observer.update(frame.index, t)
         return events + self._learn()
+
+    def _posterior_gap(self, t: float) -> None:
+        odo = self.belt.odometer(t)
+        last = self._last_posterior_odo
+        if last is not None and t - self._last_posterior[1] > GAP_S:
+            self.observer.blind(last, odo)
+        self._last_posterior_odo = odo
 
     def _learn(self) -> list[dict[str, Any]]:
         labelled = self.observer.drain_labelled()

@@ -10,6 +10,7 @@ import logging
 import threading
 import time
 from collections import deque
+from typing import Any
 
 from daemon.sources.source import Frame, FrameSource
 
@@ -50,6 +51,14 @@ class Capture:
 
     def stop(self) -> None:
         self._stop.set()
+        interrupt = getattr(self.source, "interrupt", None)
+        if interrupt is not None:  # a camera waiting to be reopened (ReopeningCamera)
+            interrupt()
+
+    @property
+    def outage(self) -> Any:
+        """Since when and why this camera is gone, while it is being reopened; else None."""
+        return getattr(self.source, "gone", None)
 
     def join(self, timeout: float) -> bool:
         self._thread.join(timeout)
@@ -95,3 +104,16 @@ class Capture:
             self._wake.notify_all()
         if error is None:
             log.info("%s: end of stream", self.source.name, extra={"CAMERA": self.camera})
+
+
+def outages_text(captures: dict[str, Capture], now: float | None = None) -> str:
+    """The cameras that are gone, for STATUS= ("" when none is): which, how long, which name
+    they are being reopened by."""
+    now = time.monotonic() if now is None else now
+    parts = []
+    for name, cap in captures.items():
+        gone = cap.outage
+        if gone is not None:
+            stable = getattr(cap.source, "stable", cap.source.name)
+            parts.append(f"{name} camera gone {now - gone.since:.0f} s, reopening {stable}")
+    return "; ".join(parts)

@@ -4,7 +4,8 @@ The next frame is taken only when the other camera's next frame is known, so tha
 can still arrive. A camera that falls silent briefly is not waited for longer than `max_wait_s`;
 any of its frames that then turn up older than what was already processed are dropped, counted.
 A camera silent for `stall_s` (or that never starts within `first_frame_s`) is an error: a V4L2
-read can block far longer than the source's own ~0.5 s failure limit."""
+read can block far longer than the source's own ~0.5 s failure limit. A camera its source reports
+gone (ReopeningCamera, while it reopens) is neither waited for nor an error."""
 
 from __future__ import annotations
 
@@ -45,11 +46,13 @@ class Merger:
         self._stall_s = stall_s
         self._first_frame_s = first_frame_s
         self._started = time.monotonic()
+        self.polls = 0  # calls of next(): the loop is turning even while no camera delivers
 
     def next(self, timeout: float) -> tuple[str, Frame] | None:
         """The next frame in time order, or None if none is due within `timeout` seconds.
         Raises a capture's error, SourceError for a stalled camera, EndOfStreams at the end."""
         deadline = time.monotonic() + timeout
+        self.polls += 1
         with self._wake:
             while True:
                 picked = self._pick()
@@ -93,13 +96,19 @@ class Merger:
 
     def _overdue(self, name: str) -> bool:
         """Waited long enough for this camera: go on without it for now."""
+        if self.captures[name].outage is not None:
+            return True
         arrival = self.captures[name].last_arrival
         if arrival is None:
             return False  # no frame yet from this camera: nothing can start without both
         return time.monotonic() - arrival > self._max_wait_s
 
+    def gone(self) -> list[str]:
+        """The cameras that are gone now (being reopened)."""
+        return [n for n, cap in self.captures.items() if cap.outage is not None]
+
     def _check_stall(self, name: str, cap: Capture) -> None:
-        if cap.ended:
+        if cap.ended or cap.outage is not None:
             return
         now = time.monotonic()
         if cap.last_arrival is None:

@@ -1,0 +1,271 @@
+"""Subcommands that drive the observer pipeline: replay, score, detect, check-config, demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from daemon.config import DIRECTIONS, DetectConfig, TrackConfig, load_config, parse_roi
+from daemon.errors import ConfigError
+
+
+def add_subcommands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="run the pipeline on two recorded camera streams",
+        description="Run detection, tracking, labelling and online learning on the two "
+        "sources of a scene config as fast as the machine allows. Deterministic: the same "
+        "footage and config give the same events. Each anterior object gets a prediction "
+        "before its label; the learner trains in a process of its own ([learn] in the config; "
+        "enabled = false turns it off).",
+    )
+    p.add_argument("--config", required=True, help="scene.toml (sources are relative to it)")
+    p.add_argument("--events", help="write events here (JSON lines)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument(
+        "--state-dir",
+        help="keep the learner's models and checkpoint here (default: a temporary folder)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue learning from the checkpoint in --state-dir",
+    )
+    p.add_argument(
+        "--after-minute",
+        type=float,
+        default=10.0,
+        help="the summary scores predictions made after this minute of belt (default 10)",
+    )
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser(
+        "score",
+        help="score events against ground truth (Table I, labels, Table II)",
+        description="Table I (detection), label accuracy, and Table II (selective "
+        "identification from each object's last prediction before its label).",
+    )
+    p.add_argument("--truth", required=True, help="truth.json from the simulator")
+    p.add_argument("--events", required=True, help="events.jsonl from replay")
+    p.add_argument("--json", action="store_true", help="print the scores as JSON")
+    p.add_argument(
+        "--after-minute",
+        type=float,
+        default=10.0,
+        metavar="M",
+        help="Table II: objects entering the anterior view from minute M on (default 10)",
+    )
+    p.add_argument(
+        "--until-minute",
+        type=float,
+        metavar="M",
+        help="Table II: ... and before minute M (default: to the end)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=0.5,
+        help="Table II: predict removed when p_remove >= this (default 0.5)",
+    )
+    p.set_defaults(func=cmd_score)
+
+    p = sub.add_parser(
+        "detect",
+        help="one camera: annotated video + detection events",
+        description="Detect and track on one camera's footage or device; writes a "
+        "video with the region of interest, boxes and track ids drawn on it.",
+    )
+    p.add_argument("--source", required=True, help="video file, image folder or /dev/videoN")
+    p.add_argument("--roi", help="x0,y0,x1,y1 rectangle or x,y;x,y;x,y;... polygon (pixels)")
+    p.add_argument("--out", help="annotated video to write (mp4)")
+    p.add_argument("--events", help="detection events to write (JSON lines)")
+    p.add_argument("--config", help="take fps, scale, direction and detector settings from here")
+    p.add_argument(
+        "--camera",
+        choices=("anterior", "posterior"),
+        default="anterior",
+        help="which camera of --config (default anterior)",
+    )
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--px-per-cm", type=float, default=5.0, help="image scale on the belt")
+    p.add_argument("--direction", choices=DIRECTIONS, default="+x")
+    p.add_argument("--min-area-cm2", type=float, help="override the detector's minimum blob area")
+    p.add_argument(
+        "--no-split",
+        action="store_true",
+        help="do not split blobs that look like touching objects (printed packets, "
+        "anything of many colours or with a waist; the split is tuned for produce)",
+    )
+    p.set_defaults(func=cmd_detect)
+
+    p = sub.add_parser("check-config", help="validate a config file")
+    p.add_argument("file")
+    p.set_defaults(func=cmd_check_config)
+
+    p = sub.add_parser(
+        "demo",
+        help="simulate a belt, watch and learn from it, print the scores and a learning curve",
+        description="Simulate a belt with a worker removing one kind, run the whole pipeline "
+        "on it (detection, tracking, labels, online learning, predictions), print Table I, "
+        "the labels and Table II over the second half, and write the learning curve. Needs "
+        "no hardware and no arguments.",
+    )
+    p.add_argument("--minutes", type=float, default=2.0)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--keep", help="keep the footage and events in this folder")
+    p.add_argument(
+        "--curve",
+        default="vegbot-demo-curve.png",
+        help="where to write the learning curve (default: ./vegbot-demo-curve.png)",
+    )
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from daemon.runtime.replay import run_replay
+
+    cfg = load_config(args.config)
+    if args.resume and not args.state_dir:
+        raise ConfigError("--resume needs --state-dir (where the checkpoint is)")
+    summary = run_replay(
+        cfg,
+        args.events,
+        progress=not args.quiet,
+        state_dir=Path(args.state_dir) if args.state_dir else None,
+        resume=args.resume,
+        after_minute=args.after_minute,
+    )
+    if not args.quiet:
+        print("\n".join(summary.lines()))
+    return 0
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from daemon.evaluate.score import score
+    from daemon.evaluate.truth import load_truth
+    from daemon.events import read_events
+
+    if args.after_minute < 0:
+        raise ConfigError(f"--after-minute must be 0 or more, not {args.after_minute:g}")
+    if args.until_minute is not None and args.until_minute <= args.after_minute:
+        raise ConfigError(
+            f"--until-minute ({args.until_minute:g}) must be after --after-minute "
+            f"({args.after_minute:g})"
+        )
+    if not 0.0 <= args.threshold <= 1.0:
+        raise ConfigError(f"--threshold must be between 0 and 1, not {args.threshold:g}")
+    result = score(
+        load_truth(args.truth),
+        read_events(args.events),
+        after_minute=args.after_minute,
+        until_minute=args.until_minute,
+        threshold=args.threshold,
+    )
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+    else:
+        print("\n".join(result.lines()))
+    return 0
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from daemon.cli.detect import SingleCamera, run_detect
+
+    roi = _roi_arg(args.roi) if args.roi else None
+    if args.config:
+        cfg = load_config(args.config)
+        camcfg = getattr(cfg.cameras, args.camera)
+        cam = SingleCamera(
+            args.source,
+            cfg.cameras.fps,
+            cfg.cameras.px_per_cm,
+            cfg.belt.direction,
+            cfg.belt.speed_cm_s,
+            roi or camcfg.roi,
+            cfg.detect,
+            cfg.track,
+            args.camera,
+        )
+    else:
+        if args.fps <= 0 or args.px_per_cm <= 0:
+            raise ConfigError("--fps and --px-per-cm must be greater than 0")
+        cam = SingleCamera(
+            args.source,
+            args.fps,
+            args.px_per_cm,
+            args.direction,
+            50.0,
+            roi,
+            DetectConfig(),
+            TrackConfig(),
+            args.camera,
+        )
+    if args.min_area_cm2 is not None:
+        cam = replace(cam, detect=replace(cam.detect, min_area_cm2=args.min_area_cm2))
+    if args.no_split:
+        cam = replace(cam, detect=replace(cam.detect, split_touching=False))
+    summary = run_detect(cam, args.out, args.events)
+    print("\n".join(summary.lines()))
+    return 0
+
+
+def _roi_arg(text: str) -> tuple[tuple[int, int], ...] | None:
+    try:
+        if ";" in text:
+            value: list = [[int(c) for c in p.split(",")] for p in text.split(";") if p.strip()]
+        else:
+            value = [int(c) for c in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--roi: {text!r} is not x0,y0,x1,y1 or x,y;x,y;x,y") from None
+    return parse_roi(value, "--roi")
+
+
+def cmd_check_config(args: argparse.Namespace) -> int:
+    cfg = load_config(args.file)
+    print(
+        f"{args.file}: ok (belt {cfg.belt.speed_cm_s:g} cm/s {cfg.belt.direction}, cameras "
+        f"{cfg.cameras.distance_cm:g} cm apart at {cfg.cameras.px_per_cm:g} px/cm, "
+        f"{cfg.cameras.fps:g} fps)"
+    )
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from daemon.evaluate.curves import write_curve
+    from daemon.evaluate.score import object_records, score
+    from daemon.evaluate.truth import load_truth
+    from daemon.events import read_events
+    from daemon.runtime.replay import run_replay
+    from daemon.sim.scenario import SimOptions, simulate
+
+    with tempfile.TemporaryDirectory(prefix="vegbot-demo-") as tmp:
+        folder = Path(args.keep) if args.keep else Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        print(f"Simulating {args.minutes:g} minutes of belt (worker removes kind 1) ...")
+        sim = simulate(folder, SimOptions(minutes=args.minutes, seed=args.seed, task=1))
+        print(f"  {sim.objects} objects, {sim.removed} removed by the worker")
+        print("Watching it with both cameras ...")
+        cfg = load_config(folder / "scene.toml")
+        events = folder / "events.jsonl"
+        after = args.minutes / 2
+        summary = run_replay(cfg, events, progress=sys.stderr.isatty(), after_minute=after)
+        print("\n".join("  " + line for line in summary.lines()))
+        truth, stream = load_truth(folder / "truth.json"), read_events(events)
+        result = score(truth, stream, after_minute=after)
+        print("\n".join(result.lines()))
+        curve = write_curve(
+            {"learner": object_records(truth, stream)},
+            args.curve,
+            f"vegbot demo: {args.minutes:g} min, seed {args.seed}, worker removes kind 1",
+            window_s=20.0,
+            metric="accuracy",
+        )
+        print(f"Learning curve (moving accuracy against the worker): {curve}")
+        if args.keep:
+            print(f"Footage, truth and events are in {folder}")
+    return 0

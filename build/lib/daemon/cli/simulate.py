@@ -1,0 +1,127 @@
+"""`vegbot simulate`: render two-camera belt footage with ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from daemon.sim.kinds import KIND_NAMES
+from daemon.sim.scenario import SimOptions, SimSummary, simulate
+from daemon.sim.worker import BRUISE_TASK
+
+EX_USAGE = 64
+EX_CANTCREAT = 73  # sysexits: cannot create an output file
+
+
+def _positive(value: str) -> float:
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return v
+
+
+def _probability(value: str) -> float:
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be within 0..1, got {value}")
+    return v
+
+
+def _task(value: str) -> int:
+    """An int 0..7 (checked by choices); "bruise" or "bruised" is another name for 0."""
+    if value.strip().lower() in ("bruise", "bruised", "bruises"):
+        return BRUISE_TASK
+    try:
+        return int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not a task: {value!r} (0 or 'bruise': bruised objects; 1..7: a kind)") from None
+
+
+def task_name(task: int) -> str:
+    if task == BRUISE_TASK:
+        return "remove bruised objects"
+    return f"remove kind {task} ({KIND_NAMES[task]})"
+
+
+def add_subcommand(subparsers: Any) -> None:
+    kinds = ", ".join(f"{k} {name}" for k, name in KIND_NAMES.items())
+    p = subparsers.add_parser(
+        "simulate",
+        help="render two-camera belt footage with ground truth",
+        description="Render anterior.mp4, posterior.mp4, scene.toml and truth.json into DIR. "
+        f"Kinds: {kinds}. Task 0 (or 'bruise'): some objects of every kind carry dark bruises "
+        "(3-10 % of their surface, about 1 in 7 objects), and the worker removes those.",
+    )
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--minutes", type=_positive, default=3.0, help="belt time (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--task", type=_task, default=1, choices=range(0, 8), metavar="K",
+                   help="what the worker removes: 0 (or 'bruise') bruised objects of any kind, "
+                   "1..7 every object of that kind (default 1)")
+    p.add_argument("--lighting", action="store_true",
+                   help="light drift, flicker and exposure jumps")
+    p.add_argument("--speed-changes", action="store_true",
+                   help="belt speed 30-70 cm/s with full stops")
+    p.add_argument("--touching", action="store_true", help="objects arrive in touching groups")
+    p.add_argument("--dropped-frames", action="store_true",
+                   help="cameras skip frames; a few corrupt frames")
+    p.add_argument("--worker-error", type=_probability, default=0.01, metavar="E",
+                   help="P(worker misses a target); non-targets are taken at E/2 (default 0.01)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    opts = SimOptions(minutes=args.minutes, seed=args.seed, task=args.task,
+                      lighting=args.lighting, speed_changes=args.speed_changes,
+                      touching=args.touching, dropped_frames=args.dropped_frames,
+                      worker_error=args.worker_error)
+    show = sys.stderr.isatty()
+    started = time.perf_counter()
+
+    def progress(frac: float) -> None:
+        if show:
+            elapsed = time.perf_counter() - started
+            sys.stderr.write(f"\rsimulating {frac * 100:5.1f}%  {elapsed:5.1f} s")
+            sys.stderr.flush()
+
+    try:
+        summary = simulate(args.out, opts, progress)
+    except ValueError as e:
+        print(f"vegbot simulate: {e}", file=sys.stderr)
+        return EX_USAGE
+    except (OSError, RuntimeError) as e:
+        print(f"vegbot simulate: cannot write {args.out}: {e}", file=sys.stderr)
+        return EX_CANTCREAT
+    finally:
+        if show:
+            sys.stderr.write("\n")
+    print(report(args.out, opts, summary))
+    return 0
+
+
+def report(out: Path, opts: SimOptions, s: SimSummary) -> str:
+    flags = (("lighting", opts.lighting), ("speed changes", opts.speed_changes),
+             ("touching", opts.touching), ("dropped frames", opts.dropped_frames))
+    hard = [name for name, on in flags if on]
+    written = ", ".join(f"{cam} {n}" for cam, n in s.frames_written.items())
+    wanted = "bruised" if opts.task == BRUISE_TASK else "of the task's kind"
+    return "\n".join([
+        f"simulated {s.belt_seconds:.0f} s of belt into {out}",
+        f"  task:      {task_name(opts.task)}, worker error {opts.worker_error:g}",
+        f"  hard:      {', '.join(hard) if hard else 'none'}",
+        f"  objects:   {s.objects} ({s.targets} {wanted}), {s.removed} removed, "
+        f"{s.nudged} nudged",
+        f"  frames:    {s.frames} per camera at {opts.fps:g} fps; written: {written}",
+        f"  wall:      {s.seconds:.1f} s  ({s.realtime_factor:.1f}x real time)",
+        "  files:     anterior.mp4 posterior.mp4 scene.toml truth.json",
+    ])

@@ -1,0 +1,240 @@
+"""The learner proper: RMSProp steps on the training memory, exports and checkpoints.
+
+It runs in the learner process (learner_proc.py) and knows nothing of cameras: labelled crops
+come in, ONNX models and checkpoints go out. Every random draw comes from one generator seeded
+by the config, and torch runs single-threaded by default, so the same inputs give the same
+weights — replay is deterministic."""
+
+from __future__ import annotations
+
+import copy
+import io
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from daemon.config import LearnConfig
+from daemon.errors import DataError
+from daemon.learn.export import parity, to_onnx
+from daemon.learn.memory import TrainingMemory
+from daemon.learn.net import ProduceNet, build_net, to_nchw
+from daemon.serve.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
+
+log = logging.getLogger("vegbot.learn")
+
+CHECKPOINT = "checkpoint.pt"
+CHECKPOINT_FORMAT = 1
+PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
+
+
+class ExportError(Exception):
+    """An export that must not be served (ONNX Runtime disagrees with torch)."""
+
+
+class CheckpointError(DataError):
+    """A checkpoint that cannot be resumed: unreadable, or for another net."""
+
+
+@dataclass
+class StepResult:
+    step: int
+    loss: float
+    seconds: float
+
+
+class Trainer:
+    def __init__(self, cfg: LearnConfig, state_dir: Path) -> None:
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        torch.set_num_threads(cfg.train_threads)
+        self.net = build_net(cfg).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        # L2 regularisation as weight decay: RMSProp adds l2 * w to each gradient, which is the
+        # gradient of (l2 / 2) * |w|^2 added to the loss.
+        self.optimiser = torch.optim.RMSprop(
+            self.net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps, weight_decay=cfg.l2
+        )
+        self.loss_fn = nn.CrossEntropyLoss()
+        # The served weights are an exponential moving average of the trained ones: a few
+        # mislabelled objects (the worker errs about 1 time in 100) sit in the iota buffer for
+        # 20 steps and pull the raw weights towards their mistake; the average barely moves.
+        self.average = copy.deepcopy(self.net) if cfg.average_decay > 0 else None
+        self.memory = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.step_count = 0
+        self.version = 0
+        self.state_dir = Path(state_dir)
+        self.store = ModelStore(self.state_dir / "models")
+        # Only one learner runs per state directory, so any temporary file here is a leftover.
+        remove_stale_temporaries(self.state_dir)
+        remove_stale_temporaries(self.store.root)
+        self.probe: np.ndarray | None = None  # fixed after the first labels, for parity checks
+        # Class mixes for calibration: the labels as the belt brings them, the batches as drawn.
+        self.label_mix: deque[bool] = deque(maxlen=PRIOR_WINDOW)
+        self.batch_mix: deque[float] = deque(maxlen=PRIOR_WINDOW)
+
+    def add(self, frame: int, removed: bool, crops: np.ndarray) -> None:
+        self.memory.add(frame, removed, crops)
+        self.label_mix.append(removed)
+        if self.probe is None:
+            self.probe = to_nchw(crops[:4])
+
+    def step(self, frame: int) -> StepResult | None:
+        """One RMSProp step on a batch drawn at anterior frame `frame`; None if nothing to learn."""
+        self.memory.advance(frame)
+        if not self.memory.ready():
+            return None
+        t0 = time.perf_counter()
+        images, labels = self.memory.batch(self.cfg.batch, self.rng)
+        x = torch.from_numpy(to_nchw(images))
+        if self.cfg.augment:
+            x = self._flip(x)
+        x = x.contiguous(memory_format=torch.channels_last)
+        y = torch.from_numpy(labels)
+        self.batch_mix.append(float(labels.mean()))
+        self.net.train()
+        self.optimiser.zero_grad(set_to_none=True)
+        loss = self.loss_fn(self.net(x), y)
+        loss.backward()
+        self.optimiser.step()
+        self._update_average()
+        self.step_count += 1
+        return StepResult(self.step_count, loss.item(), time.perf_counter() - t0)
+
+    def _flip(self, x: torch.Tensor) -> torch.Tensor:
+        """Each crop flipped left-right and/or upside down at random: produce has neither."""
+        n = x.shape[0]
+        h = torch.from_numpy(self.rng.random(n) < 0.5)
+        v = torch.from_numpy(self.rng.random(n) < 0.5)
+        x = torch.where(h[:, None, None, None], x.flip(3), x)
+        return torch.where(v[:, None, None, None], x.flip(2), x)
+
+    def prior_shift(self) -> float:
+        """What to add to the removed logit so p_remove is a probability for the belt's class
+        mix rather than for the balanced batches it was trained on (Bayes' rule: the odds scale
+        with the prior odds). 0 until both mixes are measured."""
+        if not self.cfg.calibrate or len(self.label_mix) < 20 or not self.batch_mix:
+            return 0.0
+        belt = sum(self.label_mix) / len(self.label_mix)
+        trained = sum(self.batch_mix) / len(self.batch_mix)
+        return _logit(belt) - _logit(trained)
+
+    def _update_average(self) -> None:
+        if self.average is None:
+            return
+        # Early on the average would remember the random start: use 1/(n+1) until that is
+        # smaller than 1 - decay.
+        d = min(self.cfg.average_decay, (1 + self.step_count) / (10 + self.step_count))
+        with torch.no_grad():
+            for a, w in zip(self.average.parameters(), self.net.parameters(), strict=True):
+                a.lerp_(w, 1.0 - d)
+            for a, w in zip(self.average.buffers(), self.net.buffers(), strict=True):
+                a.copy_(w)  # BatchNorm statistics are averages already
+
+    def exportable(self) -> ProduceNet:
+        """The net as it is served: the weight average (or the weights), with the prior shift
+        folded into its last bias."""
+        net = copy.deepcopy(self.average if self.average is not None else self.net)
+        with torch.no_grad():
+            net.classifier[-1].bias[1] += self.prior_shift()
+        return net
+
+    def export(self, version: int | None = None) -> Manifest:
+        """Publish the current weights as `version` (default: the next one). The schedule in the
+        main process numbers exports, so a failed one leaves a gap rather than a reused number."""
+        t0 = time.perf_counter()
+        net = self.exportable()
+        model = to_onnx(net, self.cfg.input_size)
+        probe = self.probe if self.probe is not None else np.zeros(
+            (1, 3, self.cfg.input_size, self.cfg.input_size), np.float32
+        )
+        diff = parity(net, model, probe)
+        if not diff < 1e-3:
+            raise ExportError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
+        self.version = self.version + 1 if version is None else version
+        manifest = self.store.publish(self.version, self.step_count, model, diff)
+        log.info(
+            "model %d published at step %d: %d bytes, parity %.2g, %.0f ms",
+            self.version, self.step_count, len(model), diff, 1000 * (time.perf_counter() - t0),
+            extra={"MODEL_VERSION": self.version, "PARITY": f"{diff:.3g}"},
+        )
+        return manifest
+
+    def set_aside_checkpoint(self) -> Path:
+        """Move an unusable checkpoint out of the way, kept for a person to look at."""
+        path = self.state_dir / CHECKPOINT
+        aside = path.with_name(f"{CHECKPOINT}.bad-{time.strftime('%Y%m%dT%H%M%S')}")
+        path.rename(aside)
+        return aside
+
+    def _shape(self) -> tuple[int, ...]:
+        c = self.cfg
+        return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
+
+    def save_checkpoint(self) -> Path:
+        """Weights, optimiser, counters, random state and training memory, written atomically:
+        a kill -9 mid-write leaves the previous checkpoint whole."""
+        buf = io.BytesIO()
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "net": self.net.state_dict(),
+                "average": None if self.average is None else self.average.state_dict(),
+                "optimiser": self.optimiser.state_dict(),
+                "step": self.step_count,
+                "version": self.version,
+                "rng": self.rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(),
+                "memory": self.memory.state(),
+                "probe": self.probe,
+                "label_mix": list(self.label_mix),
+                "batch_mix": list(self.batch_mix),
+                "shape": self._shape(),
+            },
+            buf,
+        )
+        path = self.state_dir / CHECKPOINT
+        write_atomic(path, buf.getvalue())
+        return path
+
+    def load_checkpoint(self) -> bool:
+        """Continue from STATE/checkpoint.pt; False when there is none."""
+        path = self.state_dir / CHECKPOINT
+        if not path.exists():
+            return False
+        try:
+            ck = torch.load(path, weights_only=False)
+        except Exception as e:  # torch raises many kinds for a damaged file
+            raise CheckpointError(f"{path}: unreadable checkpoint: {e}") from None
+        shape = self._shape()
+        if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck["shape"]) != shape:
+            raise CheckpointError(
+                f"{path}: checkpoint is for a net of shape {tuple(ck.get('shape', ()))}, "
+                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool)"
+            )
+        self.net.load_state_dict(ck["net"])
+        if self.average is not None:
+            self.average.load_state_dict(ck["average"] or ck["net"])
+        self.optimiser.load_state_dict(ck["optimiser"])
+        self.step_count = int(ck["step"])
+        # Models exported after this checkpoint keep their numbers: versions only go up.
+        current = self.store.current()
+        self.version = max(int(ck["version"]), current.version if current else 0)
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        self.memory.restore(ck["memory"])
+        self.probe = ck["probe"]
+        self.label_mix.extend(ck["label_mix"])
+        self.batch_mix.extend(ck["batch_mix"])
+        return True
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, 0.01), 0.99)
+    return math.log(p / (1 - p))

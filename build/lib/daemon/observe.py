@@ -1,0 +1,234 @@
+"""Observer and labelling module (OLM): did the worker remove this object?
+
+Each anterior track has a mark: the odometer reading when it passed the anterior view centre.
+The same object passes the posterior view centre when the odometer reads mark + distance_cm —
+belt travel, not a fixed delay, so speed changes and stops are absorbed. A posterior track within
+d (the paper's tolerance: the radius of the object's circumscribing circle) of that prediction is
+the object, still present: kept. Once the prediction has left the posterior view with nothing
+there, the worker took it: removed."""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from daemon.config import ObserveConfig
+from daemon.vision.belt import BeltMotion
+from daemon.vision.track import TrackSummary
+
+
+@dataclass
+class ObserveStats:
+    labels: int = 0
+    removed: int = 0
+    moved: int = 0  # kept objects found only within the wider "moved" tolerance
+    orphans: int = 0  # posterior objects with no anterior origin (never labelled)
+    merged: int = 0  # kept objects found inside a merged blob already claimed by a neighbour
+    stitched: int = 0  # anterior tracks joined to an earlier track of the same object
+    blind: int = 0  # objects left unlabelled: they passed while the posterior camera was gone
+
+
+@dataclass
+class _Posterior:
+    track: TrackSummary
+    claimed: bool = False
+
+
+@dataclass
+class Observer:
+    cfg: ObserveConfig
+    distance_cm: float
+    posterior_half_view_cm: float
+    belt: BeltMotion
+    settle_cm: float
+    pending: list[TrackSummary] = field(default_factory=list)
+    posterior: list[_Posterior] = field(default_factory=list)
+    stats: ObserveStats = field(default_factory=ObserveStats)
+    # Learned correction to distance_cm from recent matches (a tape-measured distance is rarely
+    # exact, and the speed estimate has a small bias).
+    _offsets: deque[float] = field(default_factory=lambda: deque(maxlen=9))
+    # Tracks labelled since the last drain_labelled(), with the label: the learner's input.
+    labelled: list[tuple[TrackSummary, bool]] = field(default_factory=list)
+    # Odometer spans (cm) the posterior camera did not see (unplugged, reopening): no object
+    # that passed it then can be called "removed". Bounded: only recent spans can matter.
+    blind_spans: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    # Anterior tracks dropped unlabelled since the last drain_unlabelled().
+    unlabelled: list[TrackSummary] = field(default_factory=list)
+
+    def blind(self, odo_from: float, odo_to: float) -> None:
+        """The posterior camera saw nothing while the belt ran from odo_from to odo_to."""
+        if odo_to > odo_from:
+            self.blind_spans.append((odo_from, odo_to))
+
+    def add_anterior(self, track: TrackSummary) -> None:
+        for i, other in enumerate(self.pending):
+            if self._same_object(other, track):
+                # One object, two tracks (it merged with a neighbour for a few frames and the
+                # tracker lost it): one label, under the first id, which its detections carry.
+                self.pending[i] = _stitch(other, track)
+                self.stats.stitched += 1
+                return
+        self.pending.append(track)
+
+    def _same_object(self, a: TrackSummary, b: TrackSummary) -> bool:
+        """One after the other in the same place on the belt, in the same colour: an object
+        cannot share its spot with another, and two tracks seen at once are two objects."""
+        if a.first_frame <= b.last_frame and b.first_frame <= a.last_frame:
+            return False
+        d = math.hypot(a.mark_cm - b.mark_cm, a.across_cm - b.across_cm)
+        near = d <= self.cfg.tolerance * min(a.radius_cm, b.radius_cm)
+        return near and _colour_gap(a, b) <= self.cfg.colour_tolerance
+
+    def add_posterior(self, track: TrackSummary) -> None:
+        self.posterior.append(_Posterior(track))
+
+    @property
+    def offset_cm(self) -> float:
+        return statistics.median(self._offsets) if self._offsets else 0.0
+
+    def update(self, frame: int, t: float) -> list[dict[str, Any]]:
+        """Labels that can be called now (frame/t: the posterior frame being processed)."""
+        events = []
+        confirmed = self.belt.confirmed_odometer()
+        for a in sorted(self.pending, key=lambda tr: tr.mark_cm):
+            match, moved = self._match(a)
+            if match is not None:
+                events.append(self._label(a, False, frame, t, match, moved))
+                continue
+            if self._due(a):
+                if self._unseen(a):
+                    self.pending.remove(a)
+                    self.unlabelled.append(a)
+                    self.stats.blind += 1
+                    continue
+                events.append(self._label(a, True, frame, t, None, False))
+        self._prune(confirmed)
+        return events
+
+    def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
+        best, best_d = None, math.inf
+        for p in self.posterior:
+            if p.claimed or _colour_gap(a, p.track) > self.cfg.colour_tolerance:
+                continue
+            d = self._distance(a, p.track)
+            if d < best_d:
+                best, best_d = p, d
+        if best is not None and best_d <= self.cfg.tolerance * a.radius_cm:
+            return best, False
+        if not self._due(a):
+            return None, False
+        if best is not None:
+            similar_size = abs(best.track.radius_cm - a.radius_cm) <= 0.35 * a.radius_cm
+            if best_d <= self.cfg.moved_tolerance * a.radius_cm and similar_size:
+                return best, True
+        return self._covering(a), False
+
+    def _covering(self, a: TrackSummary) -> _Posterior | None:
+        """Touching neighbours can merge into one blob behind the worker. A posterior blob much
+        larger than this object, whose circle holds this object's predicted centre well inside,
+        is it and its neighbour together: the object is present. It may be claimed twice."""
+        for p in self.posterior:
+            big = p.track.radius_cm >= 1.3 * a.radius_cm
+            if big and self._distance(a, p.track) <= p.track.radius_cm - 0.5 * a.radius_cm:
+                return p
+        return None
+
+    def _due(self, a: TrackSummary) -> bool:
+        """The belt has, by measured travel, carried the object past the posterior view: the
+        strict match can no longer come, so a looser one may be taken, or none at all."""
+        along = self.belt.confirmed_odometer() - a.mark_cm - self.distance_cm - self.offset_cm
+        return along > self.posterior_half_view_cm + a.radius_cm + self.settle_cm
+
+    def _unseen(self, a: TrackSummary) -> bool:
+        """Some of its passage through the posterior view fell in a blind span: its absence
+        there proves nothing."""
+        centre = a.mark_cm + self.distance_cm + self.offset_cm
+        lo = centre - self.posterior_half_view_cm - a.radius_cm
+        hi = centre + self.posterior_half_view_cm + a.radius_cm
+        return any(b0 < hi and b1 > lo for b0, b1 in self.blind_spans)
+
+    def drain_unlabelled(self) -> list[TrackSummary]:
+        out, self.unlabelled = self.unlabelled, []
+        return out
+
+    def _distance(self, a: TrackSummary, p: TrackSummary) -> float:
+        along = p.mark_cm - self.distance_cm - a.mark_cm - self.offset_cm
+        return math.hypot(along, p.across_cm - a.across_cm)
+
+    def _label(
+        self,
+        a: TrackSummary,
+        removed: bool,
+        frame: int,
+        t: float,
+        match: _Posterior | None,
+        moved: bool,
+    ) -> dict[str, Any]:
+        self.pending.remove(a)
+        self.labelled.append((a, removed))
+        self.stats.labels += 1
+        if removed:
+            self.stats.removed += 1
+        if match is not None:
+            if match.claimed:
+                self.stats.merged += 1
+            match.claimed = True
+            if moved:
+                self.stats.moved += 1
+            else:
+                self._offsets.append(match.track.mark_cm - self.distance_cm - a.mark_cm)
+        return {
+            "type": "label",
+            "track": a.id,
+            "removed": removed,
+            "frame": frame,
+            "t": round(t, 4),
+            "posterior_track": None if match is None else match.track.id,
+            "moved": moved,
+        }
+
+    def drain_labelled(self) -> list[tuple[TrackSummary, bool]]:
+        out, self.labelled = self.labelled, []
+        return out
+
+    def _prune(self, confirmed: float) -> None:
+        """Posterior tracks too far downstream for any undecided anterior track to claim."""
+        horizon = 2 * self.posterior_half_view_cm + self.settle_cm + 50.0
+        oldest_pending = min((a.mark_cm for a in self.pending), default=math.inf)
+        keep = []
+        for p in self.posterior:
+            gone = confirmed - p.track.mark_cm > horizon
+            unreachable = p.track.mark_cm - self.distance_cm < oldest_pending - horizon
+            if p.claimed or (gone and unreachable):
+                if not p.claimed:
+                    self.stats.orphans += 1
+                continue
+            keep.append(p)
+        self.posterior = keep
+
+    def finish(self) -> None:
+        """End of stream: unclaimed posterior tracks are orphans; undecided anterior tracks stay
+        unlabelled rather than guessed."""
+        self.stats.orphans += sum(1 for p in self.posterior if not p.claimed)
+        self.posterior = []
+
+
+def _colour_gap(a: TrackSummary, p: TrackSummary) -> float:
+    return math.dist(a.colour, p.colour)
+
+
+def _stitch(first: TrackSummary, second: TrackSummary) -> TrackSummary:
+    keep = first if first.hits >= second.hits else second
+    return replace(
+        keep,
+        id=first.id,
+        first_frame=min(first.first_frame, second.first_frame),
+        last_frame=max(first.last_frame, second.last_frame),
+        first_t=min(first.first_t, second.first_t),
+        last_t=max(first.last_t, second.last_t),
+        hits=first.hits + second.hits,
+        crops=first.crops + second.crops,
+    )

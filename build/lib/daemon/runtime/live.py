@@ -1,0 +1,370 @@
+"""The live daemon's wiring: two capture threads, one processing thread, and the main thread that
+talks to systemd.
+
+    capture:anterior ─┐ (drop-oldest queues)
+                      ├─► merge (time order) ─► Pipeline.process ─► labels ─► audit, events, log
+    capture:posterior ┘
+    main: signals, READY / WATCHDOG / STATUS / STOPPING
+
+The processing thread alone owns the pipeline, and it flushes it on every way out (stop, end of
+footage, a camera gone), so labels already decided reach the audit log before the exit."""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from daemon.config import Config
+from daemon.errors import EX_IOERR, VegbotError
+from daemon.events import EventWriter
+from daemon.learn.stage import LearningStage
+from daemon.runtime.audit import AuditLog, AuditRow
+from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.runtime.sd_notify import Notifier, watchdog_interval
+from daemon.sources.capture import Capture, outages_text
+from daemon.sources.merge import EndOfStreams, Merger
+from daemon.sources.paced import PacedFileSource
+from daemon.sources.reopen import ReopeningCamera
+from daemon.sources.source import FrameSource
+from daemon.vision.track import TrackSummary
+
+log = logging.getLogger("vegbot.live")
+
+STATUS_S = 2.0  # how often STATUS= is refreshed
+# Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
+# busy machine, short enough that a processing thread that is really behind drops, not lags.
+QUEUE_DEPTH = 8
+JOIN_S = 10.0  # longest wait for a thread at shutdown (systemd's stop timeout is longer)
+
+
+class AuditError(VegbotError):
+    exit_code = EX_IOERR
+
+
+def open_live_source(source: str, fps: float, camera: str = "") -> FrameSource:
+    """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
+    reopened by its stable name if it is lost; otherwise recorded footage played at its real
+    rate."""
+    if source.startswith("/dev/") or source.isdigit():
+        return ReopeningCamera(source, fps, camera=camera)
+    return PacedFileSource(source, fps)
+
+
+@dataclass
+class AuditedPipeline(Pipeline):
+    """Keeps each finished anterior track's summary until it is labelled, for its audit row."""
+
+    summaries: dict[int, TrackSummary] = field(default_factory=dict)
+
+    def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
+        for tr in tracks:
+            if tr.camera == "anterior":
+                self.summaries[tr.id] = tr
+        super()._finished(tracks, frame, t)
+
+
+@dataclass
+class LiveStats:
+    frames: int = 0
+    per_camera: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
+    labels: int = 0
+    removed: int = 0
+
+
+class Processor:
+    """The processing thread: merged frames through the pipeline; labels to audit/events/log."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        merger: Merger,
+        audit: AuditLog,
+        events: EventWriter,
+        learning: LearningStage | None = None,
+    ) -> None:
+        self.pipe = AuditedPipeline(cfg)
+        self.pipe.learning = learning
+        self.predictions: dict[int, dict[str, Any]] = {}  # track -> its latest prediction
+        self.merger = merger
+        self.audit = audit
+        self.events = events
+        self.stats = LiveStats()
+        self.error: BaseException | None = None
+        self.ended = False  # all footage played
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="process", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            while not self.stop.is_set():
+                item = self.merger.next(timeout=0.2)
+                if item is None:
+                    continue
+                name, frame = item
+                self._handle(self.pipe.process(name, frame))
+                self.stats.per_camera[name] += 1
+                self.stats.frames += 1
+        except EndOfStreams:
+            self.ended = True
+        except BaseException as e:  # re-raised by the main thread once everything is flushed
+            self.error = e
+        finally:
+            self._flush()
+
+    def _flush(self) -> None:
+        try:
+            self._handle(self.pipe.flush())
+        except Exception:
+            log.exception("pipeline flush failed; labels decided before it are kept")
+
+    def _handle(self, events: list[dict[str, Any]]) -> None:
+        for e in events:
+            self.events.write(e)
+            if e["type"] == "label":
+                self._label(e)
+            elif e["type"] == "prediction":
+                self.predictions[e["track"]] = e
+
+    def _label(self, e: dict[str, Any]) -> None:
+        self.stats.labels += 1
+        self.stats.removed += bool(e["removed"])
+        tr = self.pipe.summaries.pop(e["track"], None)
+        pred = self.predictions.pop(e["track"], None)
+        self.audit.record(
+            AuditRow(
+                track=e["track"],
+                posterior_track=e.get("posterior_track"),
+                first_t=None if tr is None else round(tr.first_t, 4),
+                last_t=None if tr is None else round(tr.last_t, 4),
+                mark_cm=None if tr is None else round(tr.mark_cm, 2),
+                across_cm=None if tr is None else round(tr.across_cm, 2),
+                radius_cm=None if tr is None else round(tr.radius_cm, 2),
+                label_t=e["t"],
+                label_frame=e["frame"],
+                removed=bool(e["removed"]),
+                moved=bool(e.get("moved", False)),
+                labelled_at=time.time(),
+                prediction=None if pred is None or not pred["model"] else pred["p_remove"],
+                model_version=None if pred is None or not pred["model"] else str(pred["model"]),
+            )
+        )
+        verdict = "removed by the worker" if e["removed"] else "kept"
+        log.info(
+            "object %d %s",
+            e["track"],
+            verdict,
+            extra={"TRACK": e["track"], "REMOVED": int(bool(e["removed"])), "CAMERA": "anterior"},
+        )
+
+
+class LiveDaemon:
+    """Runs until `stop` is set, all footage has played, or a camera fails; then flushes."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        sources: dict[str, FrameSource],
+        audit: AuditLog,
+        events: EventWriter,
+        notifier: Notifier,
+        learning: LearningStage | None = None,
+    ) -> None:
+        self.wake = threading.Condition()
+        self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
+        self.merger = Merger(self.captures, self.wake)
+        self.processor = Processor(cfg, self.merger, audit, events, learning)
+        self.audit = audit
+        self.notifier = notifier
+        self.ready = False
+        self.started = False  # from here on the capture threads own (and close) the sources
+        self._watchdog_s = watchdog_interval()
+        self._pinged_frames = 0
+        self._polls_at_ping = 0
+        self._next_ping = 0.0
+        self._status_at = (time.monotonic(), 0)
+
+    def run(self, stop: threading.Event) -> None:
+        base = time.monotonic()
+        self.started = True
+        for cap in self.captures.values():
+            cap.start(base)
+        self.processor.thread.start()
+        # Short ticks: READY soon after both cameras deliver, and a ping never more than a
+        # tenth of the watchdog interval later than due.
+        tick = min((self._watchdog_s or 1.0) / 5, 0.2)
+        next_status = time.monotonic() + STATUS_S
+        try:
+            while self.processor.thread.is_alive() and not stop.wait(tick):
+                self._maybe_ready()
+                self._maybe_ping()
+                if time.monotonic() >= next_status:
+                    self.notifier.status(self.status_line())
+                    next_status += STATUS_S
+                if self.audit.error:
+                    raise AuditError(self.audit.error)
+        finally:
+            self._shutdown()
+        if self.processor.error is not None:
+            raise self.processor.error
+
+    def _maybe_ready(self) -> None:
+        if self.ready or not all(self.processor.stats.per_camera.values()):
+            return
+        self.ready = True
+        log.info("both cameras delivering; observing")
+        self.notifier.ready(self.status_line())
+
+    def _maybe_ping(self) -> None:
+        # Only a loop that has processed frames since the last ping earns one: a hung pipeline
+        # or a stuck merge then gets the unit restarted by systemd. While a camera is being
+        # reopened, the merge loop turning is progress enough (both may be gone).
+        frames, now = self.processor.stats.frames, time.monotonic()
+        polls = self.merger.polls
+        if not self.ready or self._watchdog_s is None or now < self._next_ping:
+            return
+        waiting = bool(self.merger.gone()) and polls > self._polls_at_ping
+        if frames > self._pinged_frames or waiting:
+            self._pinged_frames, self._polls_at_ping = frames, polls
+            self._next_ping = now + self._watchdog_s
+            self.notifier.watchdog()
+
+    def status_line(self) -> str:
+        now, frames = time.monotonic(), self.processor.stats.frames
+        t0, f0 = self._status_at
+        self._status_at = (now, frames)
+        fps = (frames - f0) / max(now - t0, 1e-6)
+        s = self.processor.stats
+        objects = self.processor.pipe.track_counts["anterior"]
+        line = (
+            f"{fps:.1f} frames/s, {objects} objects, {s.labels} labels ({s.removed} removed), "
+            f"{self.dropped()} dropped"
+        )
+        learning = self.processor.pipe.learning
+        if learning is not None:
+            st = learning.learner.stats
+            line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+        gone = outages_text(self.captures)
+        return f"{line}; {gone}" if gone else line
+
+    def dropped(self) -> int:
+        return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late
+
+    def _shutdown(self) -> None:
+        self.notifier.stopping("stopping: " + self.status_line())
+        # Cameras first: frames that keep arriving while the pipeline flushes (a checkpoint,
+        # about half a second) would be pushed out of the full queues and counted as dropped.
+        for cap in self.captures.values():
+            cap.stop()
+        self.processor.stop.set()
+        self.processor.thread.join(JOIN_S)
+        for cap in self.captures.values():
+            if not cap.join(JOIN_S):
+                log.warning("%s: capture thread did not stop", cap.source.name)
+        s = self.processor.stats
+        queue_drops = ", ".join(f"{c.dropped} {n}" for n, c in self.captures.items())
+        log.info(
+            "stopped after %d frames: %d labels (%d removed); dropped %s (queue full), %d late",
+            s.frames,
+            s.labels,
+            s.removed,
+            queue_drops,
+            self.merger.stats.late,
+        )
+
+
+def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> int:
+    """`vegbot run`: open everything, run until SIGTERM/SIGINT, flush, close. Returns 0."""
+    import cv2
+
+    # One OpenCV thread: the pipeline has a whole frame interval per frame, and extra threads
+    # cost ~50 % more CPU for ~20 % less latency (NOTES.md, "CPU cost").
+    cv2.setNumThreads(1)
+    sources = _open_sources(cfg)
+    audit = events = notifier = None
+    daemon: LiveDaemon | None = None
+    learning: LearningStage | None = None
+    try:
+        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
+        events = EventWriter(events_path)
+        notifier = Notifier()
+        for name, src in sources.items():
+            log.info("%s camera: %s", name, src.describe(), extra={"CAMERA": name})
+        if cfg.learn.enabled:
+            # Live always continues from the checkpoint: a restart must not forget.
+            learning = LearningStage(
+                cfg.learn, state_dir, cfg.cameras.fps, resume=True, deterministic=False
+            )
+            log.info("learner process %d started", learning.learner.pid)
+        daemon = LiveDaemon(cfg, sources, audit, events, notifier, learning)
+        stop = threading.Event()
+        with _stop_on_signals(stop) as signals:
+            daemon.run(stop)
+        if signals.received:
+            log.info("%s: stopped", signals.received)
+        elif daemon.processor.ended:
+            log.info("all footage played")
+        return 0
+    finally:
+        _close(sources, audit, events, notifier, daemon is not None and daemon.started)
+
+
+def _open_sources(cfg: Config) -> dict[str, FrameSource]:
+    sources: dict[str, FrameSource] = {}
+    try:
+        for name in CAMERAS:
+            path = cfg.resolve_source(getattr(cfg.cameras, name).source)
+            sources[name] = open_live_source(path, cfg.cameras.fps, name)
+    except BaseException:
+        for src in sources.values():
+            src.close()
+        raise
+    return sources
+
+
+def _close(
+    sources: dict[str, FrameSource],
+    audit: AuditLog | None,
+    events: EventWriter | None,
+    notifier: Notifier | None,
+    started: bool,
+) -> None:
+    if audit is not None:
+        audit.close()
+        log.info("%s: %d objects recorded", audit.path, audit.written)
+    if events is not None:
+        events.close()
+    if notifier is not None:
+        notifier.close()
+    if not started:  # otherwise each capture thread has closed its own source
+        for src in sources.values():
+            src.close()
+
+
+class _stop_on_signals:
+    """SIGTERM (systemd stop) and SIGINT (Ctrl-C) set `stop`; the previous handlers come back."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self, stop: threading.Event) -> None:
+        self.stop = stop
+        self.previous: dict[int, Any] = {}
+        self.received = ""  # the signal's name; logged later, not from inside the handler
+
+    def _handler(self, signum: int, frame: FrameType | None) -> None:
+        self.received = signal.Signals(signum).name
+        self.stop.set()
+
+    def __enter__(self) -> _stop_on_signals:
+        for s in self.SIGNALS:
+            self.previous[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self.previous.items():
+            signal.signal(s, h)

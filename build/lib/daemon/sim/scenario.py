@@ -1,0 +1,240 @@
+"""`simulate()`: wires layout, worker, belt motion, lighting and faults into two videos and truth.
+
+Every random choice comes from its own stream derived from (seed, purpose), so switching one hard
+case on (say, lighting) changes only what it should: the same produce still arrives in the same
+order, and the worker still takes the same objects.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from daemon.sim import faults as camfaults
+from daemon.sim import lighting
+from daemon.sim.bruise import random_bruise
+from daemon.sim.geometry import CAMERAS, Geometry
+from daemon.sim.kinds import KIND_NAMES
+from daemon.sim.layout import Placed, lay_out
+from daemon.sim.records import Track, scene_toml, write_text_atomic, write_truth
+from daemon.sim.render import CameraRenderer, Scene
+from daemon.sim.surface import BeltStrip
+from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
+from daemon.sim.worker import BRUISE_TASK, Outcome, decide
+
+# Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).
+_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES = 1, 2, 3, 4, 5
+_LIGHT = {"anterior": 10, "posterior": 11}
+_FAULTS = {"anterior": 20, "posterior": 21}
+_CAMERA = {"anterior": 30, "posterior": 31}
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    minutes: float = 3.0
+    seed: int = 0
+    task: int = 1  # kind 1..7 the worker removes, or 0: bruised objects (of any kind)
+    lighting: bool = False  # slow drift + flicker + occasional exposure jumps
+    speed_changes: bool = False  # piecewise belt speed 30-70 cm/s + full stops of 2-8 s
+    touching: bool = False  # many objects arrive in touching pairs/triples
+    dropped_frames: bool = False  # cameras skip ticks now and then; a few corrupt frames
+    worker_error: float = 0.01  # P(miss a target); P(remove a non-target) is half that
+    fps: float = 30.0
+
+
+@dataclass(frozen=True)
+class SimSummary:
+    objects: int  # objects that appear in the anterior video
+    removed: int  # of those, removed by the worker within the clip
+    frames: int  # clock ticks per camera (minutes * 60 * fps)
+    seconds: float  # wall time taken
+    frames_written: dict[str, int] = field(default_factory=dict)  # per camera, after drops
+    targets: int = 0  # objects the task wants removed (of its kind, or bruised)
+    nudged: int = 0
+    belt_seconds: float = 0.0  # simulated duration
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.belt_seconds / self.seconds if self.seconds > 0 else math.inf
+
+
+def validate(opts: SimOptions) -> None:
+    if opts.task != BRUISE_TASK and opts.task not in KIND_NAMES:
+        raise ValueError(f"task must be 0 (bruised objects) or a kind 1..7, got {opts.task}")
+    if not (opts.minutes > 0 and math.isfinite(opts.minutes)):
+        raise ValueError(f"minutes must be > 0, got {opts.minutes}")
+    if not (opts.fps > 0 and math.isfinite(opts.fps)):
+        raise ValueError(f"fps must be > 0, got {opts.fps}")
+    if not 0.0 <= opts.worker_error <= 1.0:
+        raise ValueError(f"worker_error must be within 0..1, got {opts.worker_error}")
+
+
+def _rng(seed: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng([seed, stream])
+
+
+@dataclass
+class _Plan:
+    """Everything decided before the first frame is drawn."""
+
+    geometry: Geometry
+    belt: BeltTimeline
+    travel_px: np.ndarray
+    objects: list[Placed]
+    outcomes: dict[int, Outcome]
+    gains: dict[str, np.ndarray]
+    faults: dict[str, camfaults.CameraFaults]
+
+
+def plan(opts: SimOptions, geometry: Geometry | None = None) -> _Plan:
+    validate(opts)
+    g = geometry or Geometry()
+    ticks = max(1, round(opts.minutes * 60.0 * opts.fps))
+    if opts.speed_changes:
+        belt = varying_belt(ticks, opts.fps, _rng(opts.seed, _SPEED))
+    else:
+        belt = constant_belt(ticks, opts.fps, g.speed_cm_s)
+    travel_px = belt.travel_px(g.px_per_cm)
+    objects = lay_out(g, int(travel_px[-1]), _rng(opts.seed, _LAYOUT), opts.touching)
+    if opts.task == BRUISE_TASK:
+        objects = _bruised(objects, _rng(opts.seed, _BRUISES))
+    outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER))
+    gains = {cam: lighting.varying(ticks, opts.fps, _rng(opts.seed, _LIGHT[cam]))
+             if opts.lighting else lighting.steady(ticks) for cam in CAMERAS}
+    faults = {cam: camfaults.random_faults(ticks, opts.fps, g.height, _rng(opts.seed, _FAULTS[cam]))
+              if opts.dropped_frames else camfaults.no_faults() for cam in CAMERAS}
+    return _Plan(g, belt, travel_px, objects, outcomes, gains, faults)
+
+
+def _bruised(objects: list[Placed], rng: np.random.Generator) -> list[Placed]:
+    """Bruises for the bruise task, drawn after layout from their own stream: the same produce
+    arrives in the same places as in any other task, some of it now bruised."""
+    out = []
+    for o in objects:
+        bruise = random_bruise(rng)
+        out.append(o if bruise is None else replace(o, look=replace(o.look, bruise=bruise)))
+    return out
+
+
+def _writer(path: Path, fps: float, g: Geometry) -> cv2.VideoWriter:
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (g.width, g.height))
+    if not w.isOpened():
+        raise RuntimeError(f"cannot open a video writer for {path} (fourcc mp4v)")
+    return w
+
+
+def simulate(out_dir: Path, opts: SimOptions,
+             progress: Callable[[float], None] | None = None) -> SimSummary:
+    started = time.perf_counter()
+    p = plan(opts)
+    g = p.geometry
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scene = Scene(g, p.objects, p.outcomes, BeltStrip(g, _rng(opts.seed, _BELT)))
+    renderers = {cam: CameraRenderer(cam, scene, _rng(opts.seed, _CAMERA[cam])) for cam in CAMERAS}
+    writers = {cam: _writer(out_dir / f"{cam}.mp4", opts.fps, g) for cam in CAMERAS}
+    tracks: dict[int, Track] = {}
+    frame_ticks: dict[str, list[int]] = {cam: [] for cam in CAMERAS}
+    corrupt: dict[str, list[dict[str, Any]]] = {cam: [] for cam in CAMERAS}
+    ticks = p.belt.ticks
+    step = max(1, ticks // 100)
+    try:
+        for k in range(ticks):
+            for cam in CAMERAS:
+                if not p.faults[cam].written(k):
+                    continue
+                frame_no = len(frame_ticks[cam])
+                frame, seen = renderers[cam].render(int(p.travel_px[k]), float(p.gains[cam][k]))
+                bad = p.faults[cam].corrupt.get(k)
+                if bad is not None:
+                    frame = renderers[cam].corrupt(frame, bad)
+                    # Only what is still visible counts as truth on a corrupt frame.
+                    seen = [s for s in seen if s.cy < bad.valid_rows]
+                    corrupt[cam].append({"frame": frame_no, "kind": bad.kind,
+                                         "valid_rows": bad.valid_rows})
+                writers[cam].write(frame)
+                frame_ticks[cam].append(k)
+                for s in seen:
+                    tracks.setdefault(s.id, Track()).add(cam, frame_no, s.cx, s.cy, s.radius)
+            if progress is not None and k % step == 0:
+                progress(k / ticks)
+    finally:
+        for w in writers.values():
+            w.release()
+    truth = _truth(opts, p, tracks, frame_ticks, corrupt)
+    write_truth(out_dir / "truth.json", truth)
+    write_text_atomic(out_dir / "scene.toml", scene_toml(g, opts.fps))
+    if progress is not None:
+        progress(1.0)
+    return _summary(opts, p, truth, frame_ticks, time.perf_counter() - started)
+
+
+def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
+           frame_ticks: dict[str, list[int]], corrupt: dict[str, list[dict[str, Any]]]
+           ) -> dict[str, Any]:
+    g = p.geometry
+    objects = []
+    for o in sorted(p.objects, key=lambda o: o.id):
+        track = tracks.get(o.id)
+        if track is None:  # never had its centre in a written frame
+            continue
+        out = p.outcomes[o.id]
+        worker_tick = int(np.searchsorted(p.travel_px, o.u_px + g.worker_px))
+        objects.append({
+            "id": o.id,
+            "kind": o.look.kind,
+            "target": out.target,
+            "removed": out.removed,
+            "frames": track.frames,
+            "kind_name": KIND_NAMES[o.look.kind],
+            "bruised": o.look.bruise is not None,
+            "bruise_area": round(o.look.bruise.area, 4) if o.look.bruise is not None else None,
+            "nudged": out.nudge is not None,
+            "nudge_cause": out.nudge.cause if out.nudge is not None else None,
+            "touching_group": o.group,
+            "rolling": o.spin != 0.0,
+            "lateral_cm": round((o.y_px - g.height / 2) / g.px_per_cm, 2),
+            # When the anchor passes the anterior view centre and the worker (None: after the clip).
+            "t_anterior": round(int(np.searchsorted(p.travel_px, o.u_px)) / opts.fps, 3),
+            "t_worker": round(worker_tick / opts.fps, 3) if worker_tick < p.belt.ticks else None,
+        })
+    return {
+        "fps": float(opts.fps),
+        "objects": objects,
+        "version": 1,
+        "options": asdict(opts),
+        "kinds": {str(k): v for k, v in KIND_NAMES.items()},
+        "ticks": p.belt.ticks,
+        # The clock tick of each written frame (t = tick / fps): differs from the frame index
+        # only where frames were dropped.
+        "frame_ticks": frame_ticks,
+        "corrupt_frames": corrupt,
+        "belt": {
+            "travel_cm": [round(float(v), 3) for v in p.belt.travel_cm],
+            "stops": [[round(s.start_s, 3), round(s.duration_s, 3)] for s in p.belt.stops],
+        },
+        "gain": {cam: [round(float(v), 4) for v in p.gains[cam]] for cam in CAMERAS}
+        if opts.lighting else None,
+    }
+
+
+def _summary(opts: SimOptions, p: _Plan, truth: dict[str, Any],
+             frame_ticks: dict[str, list[int]], seconds: float) -> SimSummary:
+    objs = truth["objects"]
+    return SimSummary(
+        objects=sum(1 for o in objs if o["frames"]["anterior"]),
+        removed=sum(1 for o in objs if o["removed"] and o["t_worker"] is not None),
+        frames=p.belt.ticks,
+        seconds=seconds,
+        frames_written={cam: len(v) for cam, v in frame_ticks.items()},
+        targets=sum(1 for o in objs if o["target"]),
+        nudged=sum(1 for o in objs if o["nudged"]),
+        belt_seconds=p.belt.ticks / opts.fps,
+    )

@@ -1,0 +1,109 @@
+"""The human in the picking area: removes the task's kind (or, in the bruise task, bruised
+produce), errs sometimes, and nudges produce.
+
+Decisions are made for every object up front (from its own random stream), and take effect when
+the object passes the worker's position between the two views; neither camera sees the act.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from daemon.sim.geometry import Geometry
+from daemon.sim.kinds import Look, rotated
+from daemon.sim.layout import Placed, circle
+
+BRUISE_TASK = 0  # the task number that means "remove bruised objects, of any kind"
+NUDGE_RATE = 0.03  # of kept objects, moved by the worker's hand in passing
+JOSTLE_RATE = 0.3  # a touching neighbour of a removed object is disturbed
+_EDGE_MARGIN_PX = 6
+
+
+@dataclass(frozen=True)
+class Nudge:
+    dx: int  # anchor shift, image axes (x downstream)
+    dy: int
+    look: Look  # possibly rotated
+    cause: str  # "nudge" (hand brushed it) or "jostle" (a touching neighbour was picked)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    target: bool  # what the task wanted
+    removed: bool  # what the worker did
+    nudge: Nudge | None
+
+
+def is_target(look: Look, task: int) -> bool:
+    if task == BRUISE_TASK:
+        return look.bruise is not None
+    return look.kind == task
+
+
+def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geometry,
+           rng: np.random.Generator) -> dict[int, Outcome]:
+    removed: dict[int, bool] = {}
+    for o in objects:
+        target = is_target(o.look, task)
+        # Misses a target at worker_error; takes a non-target at half that rate.
+        draw = rng.random()
+        removed[o.id] = draw >= worker_error if target else draw < worker_error / 2
+    # Post-worker circles of everything still on the belt, updated as nudges are placed so two
+    # nudged neighbours cannot be pushed into each other.
+    where = {o.id: _circle(o, o.look, 0, 0, geometry) for o in objects if not removed[o.id]}
+    by_group: dict[int, list[Placed]] = {}
+    for o in objects:
+        if o.group is not None:
+            by_group.setdefault(o.group, []).append(o)
+
+    outcomes: dict[int, Outcome] = {}
+    for o in objects:
+        nudge = None
+        if not removed[o.id]:
+            mates = by_group.get(o.group, []) if o.group is not None else []
+            lost_mate = any(removed[m.id] for m in mates if m.id != o.id)
+            if lost_mate and rng.random() < JOSTLE_RATE:
+                nudge = _try_nudge(o, "jostle", (0.2, 0.6), mates, where, geometry, rng)
+            elif rng.random() < NUDGE_RATE:
+                nudge = _try_nudge(o, "nudge", (0.3, 1.5), mates, where, geometry, rng)
+            if nudge is not None:
+                where[o.id] = _circle(o, nudge.look, nudge.dx, nudge.dy, geometry)
+        outcomes[o.id] = Outcome(is_target(o.look, task), removed[o.id], nudge)
+    return outcomes
+
+
+def _circle(o: Placed, look: Look, dx: int, dy: int, g: Geometry) -> tuple[float, float, float]:
+    # Belt frame: x = -u (downstream positive), so positions of different objects compare directly.
+    return circle(look, -o.u_px + dx, o.y_px + dy, g.px_per_cm)
+
+
+def _try_nudge(o: Placed, cause: str, reach: tuple[float, float], mates: list[Placed],
+               where: dict[int, tuple[float, float, float]], g: Geometry,
+               rng: np.random.Generator) -> Nudge | None:
+    _, _, r = where[o.id]
+    old = where[o.id]
+    for _ in range(8):
+        dist = rng.uniform(*reach) * r
+        phi = rng.uniform(0, 2 * math.pi)
+        look = rotated(o.look, rng.uniform(-0.7, 0.7)) if rng.random() < 0.5 else o.look
+        dx, dy = round(dist * math.cos(phi)), round(dist * math.sin(phi))
+        cx, cy, cr = _circle(o, look, dx, dy, g)
+        if not (g.belt_y0 + _EDGE_MARGIN_PX + cr <= cy <= g.belt_y1 - _EDGE_MARGIN_PX - cr):
+            continue
+        mate_ids = {m.id for m in mates}
+        if all(_clear((cx, cy, cr), c, old, oid in mate_ids)
+               for oid, c in where.items() if oid != o.id):
+            return Nudge(dx, dy, look, cause)
+    return None
+
+
+def _clear(new: tuple[float, float, float], other: tuple[float, float, float],
+           old: tuple[float, float, float], mate: bool) -> bool:
+    d_new = math.hypot(new[0] - other[0], new[1] - other[1])
+    if mate:
+        # A touching neighbour may stay in contact, but a nudge never pushes further into it.
+        return d_new >= math.hypot(old[0] - other[0], old[1] - other[1])
+    return d_new >= new[2] + other[2] + 2.0

@@ -1,0 +1,231 @@
+"""Change-detection module (CDM): MOG2 foreground → blobs → minimum rotated boxes.
+
+MOG2 runs on a downscaled copy (it is the costliest step); boxes are returned in full-resolution
+pixels so that crops can be cut from the full frame."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from daemon.config import DetectConfig, Point
+from daemon.vision.split import split_blob
+
+
+@dataclass(frozen=True)
+class Blob:
+    # The object's position: the centre of its circumscribing circle, the paper's reference for
+    # both the label tolerance d and detection scoring. For a banana or a pear it is not the box
+    # centre (several pixels off), which would flip in/out-of-view calls at the image edge.
+    cx: float
+    cy: float
+    w: float  # minimum rotated box, full-resolution pixels
+    h: float
+    angle: float
+    area: float  # full-resolution pixels
+    clipped: bool  # touches the region-of-interest border, so part of the object may be outside
+    box_cx: float = math.nan  # the box's own centre, where a crop is cut
+    box_cy: float = math.nan
+    # Mean BGR relative to the belt (belt median brightness = 128): lets the observer tell
+    # which of two touching neighbours it sees behind the worker, whatever each camera's
+    # exposure.
+    colour: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def radius(self) -> float:
+        """Radius of the circumscribing circle of the box (the paper's tolerance d)."""
+        return 0.5 * math.hypot(self.w, self.h)
+
+    @property
+    def box_centre(self) -> tuple[float, float]:
+        if math.isnan(self.box_cx):
+            return self.cx, self.cy
+        return self.box_cx, self.box_cy
+
+
+@dataclass
+class DetectStats:
+    frames: int = 0
+    rejected: int = 0  # frames that looked corrupt (black, noise, torn) and were skipped
+    blobs: int = 0
+    splits: int = 0  # extra objects found by splitting touching blobs
+
+
+@dataclass
+class _Exposure:
+    """Per-frame gain that holds the belt's median brightness at its first value, so that drift,
+    flicker and exposure jumps do not look like foreground."""
+
+    reference: float | None = None
+
+    def gain(self, median: float) -> float:
+        if self.reference is None:
+            self.reference = max(median, 1.0)
+        return min(4.0, max(0.25, self.reference / max(median, 1.0)))
+
+
+class Detector:
+    # A frame whose mean change against the last good one is this large is a torn, black or
+    # noise frame; this many in a row means the scene really changed, and it is accepted.
+    CORRUPT_MEAN_DIFF = 45.0
+    CORRUPT_RUN_ACCEPT = 6
+    # Produce covers a minority of the belt; a frame that is mostly foreground is noise or a
+    # torn frame, not objects.
+    CORRUPT_FOREGROUND = 0.6
+
+    def __init__(
+        self,
+        cfg: DetectConfig,
+        size: tuple[int, int],
+        roi: tuple[Point, ...] | None,
+        px_per_cm: float,
+    ) -> None:
+        self.cfg = cfg
+        self.width, self.height = size
+        self.scale = cfg.scale
+        self.small_size = (
+            max(8, round(self.width * self.scale)),
+            max(8, round(self.height * self.scale)),
+        )
+        self._sx = self.small_size[0] / self.width
+        self._sy = self.small_size[1] / self.height
+        self.mog = cv2.createBackgroundSubtractorMOG2(
+            history=cfg.history, varThreshold=cfg.var_threshold, detectShadows=True
+        )
+        self.roi_mask = self._roi_mask(roi)
+        # A blob reaching outside this eroded mask touches the ROI border: it may be clipped.
+        self.inner_mask = _erode(self.roi_mask, (3, 3))
+        self._sample = self.roi_mask[::4, ::4] > 0
+        self._roi_area = cv2.countNonZero(self.roi_mask)
+        self.min_area_small = cfg.min_area_cm2 * (px_per_cm**2) * self._sx * self._sy
+        self.min_radius_small = 0.7 * px_per_cm * self._sx  # no produce is thinner than 1.4 cm
+        self._open = _kernel(cfg.open_px * self._sx)
+        self._close = _kernel(cfg.close_px * self._sx)
+        self._exposure = _Exposure()
+        self._colour_scale = 1.0
+        self._last_grey: np.ndarray | None = None
+        self._suspect_run = 0
+        self.stats = DetectStats()
+
+    def _roi_mask(self, roi: tuple[Point, ...] | None) -> np.ndarray:
+        w, h = self.small_size
+        if roi is None:
+            return np.full((h, w), 255, np.uint8)
+        mask = np.zeros((h, w), np.uint8)
+        pts = np.array([[x * self._sx, y * self._sy] for x, y in roi], np.float32)
+        cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
+        return mask
+
+    def detect(self, image: np.ndarray, learn: bool = True) -> list[Blob] | None:
+        """Blobs in one frame, or None when the frame is rejected as corrupt. With learn=False
+        (the belt is stopped) the background model is left as it is."""
+        self.stats.frames += 1
+        if image.shape[1] != self.width or image.shape[0] != self.height:
+            image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
+        small = cv2.resize(image, self.small_size, interpolation=cv2.INTER_AREA)
+        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
+        belt_median = max(1.0, float(np.median(grey[::4, ::4][self._sample])))
+        self._colour_scale = 128.0 / belt_median
+        if self.cfg.normalize_brightness:
+            gain = self._exposure.gain(belt_median)
+            self._colour_scale /= gain
+            if abs(gain - 1.0) > 0.01:
+                small = cv2.convertScaleAbs(small, alpha=gain)
+                grey = cv2.convertScaleAbs(grey, alpha=gain)
+        if self._is_corrupt(grey):
+            self.stats.rejected += 1
+            return None
+        fg = self.mog.apply(small, learningRate=-1 if learn else 0)
+        # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
+        _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
+        mask = cv2.bitwise_and(mask, self.roi_mask)
+        if cv2.countNonZero(mask) > self.CORRUPT_FOREGROUND * self._roi_area:
+            self.stats.rejected += 1
+            return None
+        if self._open is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
+        if self._close is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
+        blobs = self._blobs(mask, small)
+        self.stats.blobs += len(blobs)
+        return blobs
+
+    def _is_corrupt(self, grey: np.ndarray) -> bool:
+        sample = grey[::4, ::4]
+        if self._last_grey is None:
+            self._last_grey = sample
+            return False
+        diff = float(cv2.absdiff(sample, self._last_grey)[self._sample].mean())
+        if diff > self.CORRUPT_MEAN_DIFF and self._suspect_run < self.CORRUPT_RUN_ACCEPT:
+            self._suspect_run += 1
+            return True
+        self._suspect_run = 0
+        self._last_grey = sample
+        return False
+
+    def _blobs(self, mask: np.ndarray, small: np.ndarray) -> list[Blob]:
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        blobs: list[Blob] = []
+        for i in range(1, n):
+            x, y, w, h, area = (int(v) for v in stats[i])
+            if area < self.min_area_small:
+                continue
+            piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
+            for part in self._maybe_split(piece, small[y : y + h, x : x + w]):
+                blob = self._blob(part, x, y, small[y : y + h, x : x + w])
+                if blob is not None:
+                    blobs.append(blob)
+        return blobs
+
+    def _maybe_split(self, piece: np.ndarray, colour: np.ndarray) -> list[np.ndarray]:
+        if not self.cfg.split_touching:
+            return [piece]
+        contours, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        hull_area = cv2.contourArea(cv2.convexHull(max(contours, key=cv2.contourArea)))
+        if hull_area <= 0 or piece.sum() / hull_area >= self.cfg.split_min_solidity:
+            return [piece]
+        lab = cv2.cvtColor(colour, cv2.COLOR_BGR2LAB)
+        parts = split_blob(piece, self.min_radius_small, lab)
+        parts = [p for p in parts if p.sum() >= self.min_area_small]
+        if len(parts) < 2:
+            return [piece]
+        self.stats.splits += len(parts) - 1
+        return parts
+
+    def _blob(self, part: np.ndarray, x: int, y: int, colour: np.ndarray) -> Blob | None:
+        contours, _ = cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            return None
+        pts = np.concatenate(contours).reshape(-1, 2).astype(np.float32)
+        # Pixel-index coordinates (pixel i is centred on i) at both scales: small pixel i covers
+        # full pixels [i/s, (i+1)/s), whose centre is (i + 0.5)/s - 0.5.
+        pts[:, 0] = (pts[:, 0] + x + 0.5) / self._sx - 0.5
+        pts[:, 1] = (pts[:, 1] + y + 0.5) / self._sy - 0.5
+        (bx, by), (w, h), angle = cv2.minAreaRect(pts)
+        (cx, cy), _ = cv2.minEnclosingCircle(pts)
+        ph, pw = part.shape
+        inner = self.inner_mask[y : y + ph, x : x + pw]
+        clipped = bool(np.any(part & (inner == 0)))
+        area = float(part.sum()) / (self._sx * self._sy)
+        # The contour runs through pixel centres; a box grown by one small pixel matches the blob.
+        pad = 1.0 / self._sx
+        b, g, r = (c * self._colour_scale for c in cv2.mean(colour, mask=part)[:3])
+        return Blob(cx, cy, w + pad, h + pad, angle, area, clipped, bx, by, (b, g, r))
+
+
+def _erode(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    # Outside the image counts as outside the region, so the image border is a border too.
+    kernel = np.ones((size[1], size[0]), np.uint8)
+    return cv2.erode(mask, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def _kernel(size: float) -> np.ndarray | None:
+    # Odd sizes only: an even kernel's anchor is off-centre and shifts every blob by half a pixel
+    # per operation, which at half resolution biases centres by several full-resolution pixels.
+    k = int(round(size)) | 1
+    if k < 3:
+        return None
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))

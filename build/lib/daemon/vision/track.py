@@ -1,0 +1,320 @@
+"""One track per physical object per camera, associated by predicted belt travel.
+
+A blob clipped by the edge of the view has a wrong centre. Its detection is held back until the
+track has seen the whole object once; then it is placed where that full view says the object was,
+moved by the belt's travel — and dropped if that centre lies outside the image, as a sliver of an
+object whose centre is not yet in view is not a detection of it."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from daemon.config import TrackConfig
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.detect import Blob
+from daemon.vision.matching import greedy_pairs
+
+
+@dataclass
+class Observation:
+    frame: int
+    t: float
+    blob: Blob
+    crop: np.ndarray | None = None
+
+
+@dataclass
+class Track:
+    id: int
+    camera: str
+    obs: list[Observation] = field(default_factory=list)
+    missed: int = 0
+    emitted: int = 0  # obs[:emitted] have been written as detection events
+
+    @property
+    def last(self) -> Observation:
+        return self.obs[-1]
+
+    def full_views(self) -> list[Observation]:
+        return [o for o in self.obs if not o.blob.clipped]
+
+
+@dataclass(frozen=True)
+class TrackSummary:
+    """What the observer needs of a finished track, in belt centimetres."""
+
+    id: int
+    camera: str
+    first_frame: int
+    last_frame: int
+    first_t: float
+    last_t: float
+    mark_cm: float  # odometer reading when the object was at the view centre
+    across_cm: float
+    radius_cm: float
+    colour: tuple[float, float, float]  # median over full views, BGR
+    hits: int
+    crops: tuple[np.ndarray, ...]
+
+
+@dataclass
+class TrackUpdate:
+    detections: list[dict[str, Any]] = field(default_factory=list)
+    finished: list[TrackSummary] = field(default_factory=list)
+    speed_samples: list[float] = field(default_factory=list)
+
+
+class Tracker:
+    MAX_SKIPPED = 3  # a longer gap ends the tracks anyway
+    # A clipped object close in time to its whole view is placed by belt travel (precise to a
+    # pixel); further off, the speed estimate may be stale (the belt slowing while the object
+    # is half out of view), so its own edge still in view places it.
+    TRAVEL_HORIZON_S = 0.2
+
+    def __init__(
+        self,
+        camera: str,
+        cfg: TrackConfig,
+        geom: BeltFrame,
+        belt: BeltMotion,
+        ids: Iterator[int] | None = None,
+        keep_crops: int = 8,
+    ) -> None:
+        self.keep_crops = keep_crops
+        self.camera = camera
+        self.cfg = cfg
+        self.geom = geom
+        self.belt = belt
+        self._ids = ids if ids is not None else itertools.count(1)
+        self.active: list[Track] = []
+        self.noise_tracks = 0  # tracks that ended before min_hits: flicker, specks
+        self.intrusions = 0  # tracks never seen whole: hands and arms reaching over an edge
+
+    def update(
+        self, frame: int, t: float, blobs: list[Blob], crops: list[np.ndarray | None] | None = None
+    ) -> TrackUpdate:
+        out = TrackUpdate()
+        crops = crops if crops is not None else [None] * len(blobs)
+        matched = self._associate(t, blobs)
+        taken = set()
+        for track, j in matched:
+            prev = track.last
+            obs = Observation(frame, t, blobs[j], crops[j])
+            track.obs.append(obs)
+            track.missed = 0
+            taken.add(j)
+            self._speed_sample(prev, obs, out.speed_samples)
+        for j, blob in enumerate(blobs):
+            if j not in taken:
+                self.active.append(
+                    Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
+                )
+        still = []
+        for track in self.active:
+            if track.obs[-1].frame != frame:
+                track.missed += 1
+            if track.missed > self.cfg.max_missed or self._left_view(track, t):
+                self._finish(track, out)
+            else:
+                self._emit(track, out.detections, final=False)
+                still.append(track)
+        self.active = still
+        return out
+
+    def skipped_frames(self, t: float, blobs: list[Blob], frame_dt: float) -> int:
+        """Frames the camera lost just before this one, judged by how far the objects moved.
+
+        A recording stamped by frame index cannot show a gap in time, but the belt can: if the
+        objects moved two frames' worth of belt since the last frame, one frame is missing, and
+        this camera's clock must move on by one frame more. A live camera's timestamps already
+        hold the gap, so it measures zero here."""
+        step = self.belt.speed_cm_s * frame_dt * self.geom.px_per_cm
+        if step < 4.0 or not blobs:
+            return 0
+        ux, uy = self.geom.axis
+        tracks = [tr for tr in self.active if not tr.last.blob.clipped and tr.missed == 0]
+        if not tracks:
+            return 0
+        errors = []
+        for k in range(self.MAX_SKIPPED + 1):
+            per_track = []
+            for tr in tracks:
+                last = tr.last.blob
+                d = self.belt.travel(tr.last.t, t) * self.geom.px_per_cm + k * step
+                px, py = last.cx + d * ux, last.cy + d * uy
+                per_track.append(min(math.hypot(b.cx - px, b.cy - py) for b in blobs))
+            errors.append(float(np.median(per_track)))
+        best = int(np.argmin(errors))
+        if best and errors[0] > 0.35 * step and errors[best] < min(0.5 * errors[0], 0.3 * step):
+            return best
+        return 0
+
+    def flush(self) -> TrackUpdate:
+        """End of stream: finish every track."""
+        out = TrackUpdate()
+        for track in self.active:
+            self._finish(track, out)
+        self.active = []
+        return out
+
+    def _predict(self, track: Track, t: float) -> tuple[float, float]:
+        last = track.last
+        dx, dy = self.geom.shift_px(self.belt.travel(last.t, t))
+        return last.blob.cx + dx, last.blob.cy + dy
+
+    def _associate(self, t: float, blobs: list[Blob]) -> list[tuple[Track, int]]:
+        candidates = []
+        for track in self.active:
+            px, py = self._predict(track, t)
+            shift = math.hypot(px - track.last.blob.cx, py - track.last.blob.cy)
+            for j, b in enumerate(blobs):
+                d = math.hypot(b.cx - px, b.cy - py)
+                gate = self.cfg.gate_factor * max(b.radius, track.last.blob.radius) + 0.3 * shift
+                if d <= gate:
+                    candidates.append((d, track.id, j))
+        by_id = {track.id: track for track in self.active}
+        return [(by_id[tid], j) for tid, j in greedy_pairs(candidates)]
+
+    def _speed_sample(self, prev: Observation, obs: Observation, samples: list[float]) -> None:
+        if obs.t <= prev.t:
+            return
+        a, b = prev.blob, obs.blob
+        if a.clipped != b.clipped:
+            return  # the centre jumps as the object comes wholly into view
+        if a.clipped:
+            # Half out of view, the centre moves by half the travel; the edge still in view
+            # moves with the belt. So an object parked across the edge still tells of a stop.
+            entering_a, entering_b = self._entering(a), self._entering(b)
+            if entering_a != entering_b:
+                return
+            moved = self._true_edge(b, entering_b) - self._true_edge(a, entering_a)
+        else:
+            moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
+        samples.append(moved / (obs.t - prev.t))
+
+    def _entering(self, blob: Blob) -> bool:
+        return self.geom.along_cm(blob.cx, blob.cy) < 0
+
+    def _extent(self, blob: Blob) -> tuple[float, float]:
+        """Along-belt extent of the blob's box, in cm from the view centre."""
+        pts = cv2.boxPoints((blob.box_centre, (blob.w, blob.h), blob.angle))
+        along = [self.geom.along_cm(float(x), float(y)) for x, y in pts]
+        return min(along), max(along)
+
+    def _true_edge(self, blob: Blob, entering: bool) -> float:
+        """The box edge that is the object's own, not the edge of the view."""
+        lo, hi = self._extent(blob)
+        return hi if entering else lo
+
+    def _left_view(self, track: Track, t: float) -> bool:
+        px, py = self._predict(track, t)
+        along = self.geom.along_cm(px, py)
+        return along - track.last.blob.radius / self.geom.px_per_cm > self.geom.half_view_cm()
+
+    def _emit(self, track: Track, events: list[dict[str, Any]], final: bool) -> None:
+        if len(track.obs) < self.cfg.min_hits:
+            return
+        full = track.full_views()
+        if not full and not final:
+            return  # wait: a full view may still come and place the clipped ones
+        for obs in track.obs[track.emitted :]:
+            event = self._detection(track, obs, full)
+            if event is not None:
+                events.append(event)
+        track.emitted = len(track.obs)
+
+    def _detection(
+        self, track: Track, obs: Observation, full: list[Observation]
+    ) -> dict[str, Any] | None:
+        b = obs.blob
+        cx, cy, w, h, angle = b.cx, b.cy, b.w, b.h, b.angle
+        if b.clipped and full:
+            ref = min(full, key=lambda o: abs(o.t - obs.t))
+            if abs(obs.t - ref.t) <= self.TRAVEL_HORIZON_S:
+                dx, dy = self.geom.shift_px(self.belt.travel(ref.t, obs.t))
+                cx, cy = ref.blob.cx + dx, ref.blob.cy + dy
+            else:
+                cx, cy = self._placed(b, ref.blob)
+            w, h, angle = ref.blob.w, ref.blob.h, ref.blob.angle
+            if not self.geom.inside(cx, cy):
+                return None
+        return {
+            "type": "detection",
+            "camera": self.camera,
+            "frame": obs.frame,
+            "t": round(obs.t, 4),
+            "cx": round(cx, 1),
+            "cy": round(cy, 1),
+            "w": round(w, 1),
+            "h": round(h, 1),
+            "angle": round(angle, 1),
+            "track": track.id,
+        }
+
+    def _placed(self, clipped: Blob, whole: Blob) -> tuple[float, float]:
+        """Where a clipped object's centre is: its own edge still in view, plus the distance from
+        that edge to the centre as its whole view showed. Needs no speed estimate, so it stays
+        right while the belt slows to a stop with the object half out of view."""
+        entering = self._entering(clipped)
+        edge = self._true_edge(clipped, entering)
+        offset = self.geom.along_cm(whole.cx, whole.cy) - self._true_edge(whole, entering)
+        shift = (edge + offset - self.geom.along_cm(whole.cx, whole.cy)) * self.geom.px_per_cm
+        ux, uy = self.geom.axis
+        return whole.cx + shift * ux, whole.cy + shift * uy
+
+    def _finish(self, track: Track, out: TrackUpdate) -> None:
+        if len(track.obs) < self.cfg.min_hits:
+            self.noise_tracks += 1
+            return
+        if _is_intrusion(track):
+            self.intrusions += 1
+            return
+        self._emit(track, out.detections, final=True)
+        out.finished.append(self._summary(track))
+
+    def _summary(self, track: Track) -> TrackSummary:
+        views = track.full_views() or track.obs
+        g = self.geom
+        marks = [self.belt.odometer(o.t) - g.along_cm(o.blob.cx, o.blob.cy) for o in views]
+        across = [g.across_cm(o.blob.cx, o.blob.cy) for o in views]
+        radii = [o.blob.radius / g.px_per_cm for o in views]
+        return TrackSummary(
+            id=track.id,
+            camera=track.camera,
+            first_frame=track.obs[0].frame,
+            last_frame=track.obs[-1].frame,
+            first_t=track.obs[0].t,
+            last_t=track.obs[-1].t,
+            mark_cm=float(np.median(marks)),
+            across_cm=float(np.median(across)),
+            radius_cm=float(np.median(radii)),
+            colour=_median_colour(views),
+            hits=len(track.obs),
+            crops=_evenly(tuple(o.crop for o in track.obs if o.crop is not None), self.keep_crops),
+        )
+
+
+def _is_intrusion(track: Track) -> bool:
+    """Never once seen whole: a hand or an arm reaching in over an edge of the view and
+    withdrawing, not something riding the belt through it (which is whole in between). Its
+    detections were all held back for want of a full view, so dropping it loses nothing."""
+    return not track.full_views()
+
+
+def _median_colour(views: list[Observation]) -> tuple[float, float, float]:
+    b, g, r = np.median([o.blob.colour for o in views], axis=0)
+    return float(b), float(g), float(r)
+
+
+def _evenly(items: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:
+    if len(items) <= n:
+        return items
+    idx = np.linspace(0, len(items) - 1, n).round().astype(int)
+    return tuple(items[i] for i in idx)

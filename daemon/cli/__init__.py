@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     from daemon.cli.run import add_subcommand as add_run
 
     add_run(sub)
+    from daemon.cli.audit import add_subcommand as add_audit
+
+    add_audit(sub)
     return parser
 
 

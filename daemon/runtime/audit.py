@@ -48,6 +48,8 @@ CREATE TABLE IF NOT EXISTS objects (
     fired INTEGER,
     UNIQUE (run, track)
 );
+-- vegbot audit's time ranges (daemon/runtime/auditquery.py); built once, at the first start.
+CREATE INDEX IF NOT EXISTS objects_labelled_at ON objects (labelled_at);
 """
 
 

@@ -78,7 +78,7 @@ def test_last_is_newest_first(db: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_models_served(db: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rc, out, _ = run(capsys, "audit", "--db", str(db), "models")
+    rc, out, _ = run(capsys, "audit", "--db", str(db), "models", "--since", _iso(H))
     rows = [line.split()[:3] for line in out.splitlines()[1:]]
     assert rc == 0 and rows == [["1", "2", "100.0%"], ["2", "2", "50.0%"]]
 

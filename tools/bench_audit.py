@@ -52,13 +52,16 @@ def build(path: Path, rows: int, rate: float, seed: int = 0) -> None:
 
 
 def timed(label: str, fn, repeat: int = 3) -> None:  # type: ignore[no-untyped-def]
-    best = float("inf")
+    # Wall time and this process' CPU time: on a shared, loaded machine the CPU time is the
+    # steadier figure of what the query costs.
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t)
+        best_cpu = min(best_cpu, time.process_time() - c)
     n = len(out) if hasattr(out, "__len__") else out
-    print(f"  {label:48} {best * 1000:9.1f} ms  ({n} result rows)")
+    print(f"  {label:40} {best * 1000:9.1f} ms wall {best_cpu * 1000:9.1f} ms cpu  ({n} rows)")
 
 
 def queries(con: sqlite3.Connection, end: float) -> None:

@@ -65,7 +65,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     for name, text, since in (
         ("hourly", "objects, removed, predicted, predicted remove, fired, per hour", "24h"),
         ("models", "the model versions that served, with their agreement with the workers",
-         None),
+         "7d"),
         ("export", "every row of a time range as CSV", None),
     ):
         w = what.add_parser(name, help=text)

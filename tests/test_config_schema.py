@@ -90,3 +90,17 @@ def test_no_sample_names_a_key_the_readers_do_not_know() -> None:
                        ("README", readme_sample())):
         unknown = sorted(named_keys(text) - schema_keys())
         assert not unknown, f"{name} names unknown keys: {unknown}"
+
+
+def test_the_shared_reader_sits_below_both_packages() -> None:
+    """daemon imports firmware_io; so neither firmware_io nor checkedtoml may import daemon."""
+    import ast
+
+    offenders = []
+    for pkg in ("firmware_io", "checkedtoml"):
+        for path in (REPO / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+                offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] == "daemon"]
+    assert offenders == []

@@ -32,6 +32,7 @@ Start here:
   vegbot check-config scene.toml                validate a config without running anything
   vegbot run --config vegbot.toml --state-dir DIR
                                                 the live daemon under systemd (observe mode)
+  vegbot audit hourly --since 7d                the audit log: last, hourly, models, export
   vegbot io status --config vegbot.toml         check the Modbus jet outputs
   vegbot io pulse --config vegbot.toml --lane 0 fire one jet to check the wiring
 

@@ -20,8 +20,10 @@ trying the daemon without webcams; when the footage ends, the daemon stops (exit
 
 Under systemd (Type=notify) it sends READY=1 once both cameras deliver, WATCHDOG=1 while
 frames are being processed, and STATUS= lines; it logs to the journal. It stops cleanly on
-SIGTERM or SIGINT. A camera that stops delivering ends the run with exit 66 after everything
-decided so far is written; a bad config exits 78 (not restarted by the unit)."""
+SIGTERM or SIGINT. A webcam that stops delivering (unplugged) is reopened by its stable
+/dev/v4l/by-id/ or by-path/ name, with backoff, while the other camera goes on; STATUS= and the
+journal name it, and objects it missed get no label. A webcam missing at start exits 66; a bad
+config exits 78 (not restarted by the unit)."""
 
 
 class UsageError(VegbotError):

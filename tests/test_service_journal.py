@@ -44,6 +44,24 @@ assert out.wait_ready(10)
 out.pulse(0, ms=5)
 assert out.wait_idle(10)
 out.close()
+# A camera lost and reopened (ReopeningCamera over a stand-in opener: no webcam here).
+import numpy as np
+from daemon.errors import SourceError
+from daemon.sources.reopen import ReopeningCamera
+from daemon.sources.source import Frame, FrameSource, SourceStats
+class Cam(FrameSource):
+    def __init__(self, path, fps):
+        self.name, self.stats, self.t0 = path, SourceStats(), 0.0
+    def __iter__(self):
+        yield Frame(0, 0.0, np.zeros((2, 2, 3), np.uint8))
+        raise SourceError(self.name + ": camera stopped delivering frames (unplugged?)")
+    def describe(self):
+        return self.name
+cam = ReopeningCamera("/dev/video2", 30.0, camera="posterior", opener=Cam, roots=(),
+                      backoff_min_s=0.01)
+it = iter(cam)
+next(it), next(it)
+cam.close()
 '
 sleep 0.3
 journalctl --no-pager -o verbose SYSLOG_IDENTIFIER=vegbot
@@ -80,7 +98,11 @@ def test_structured_fields_reach_the_journal() -> None:
                   "COIL=7", "VALUE=1", "VALUE=0", "LOGGER=vegbot.io.dryrun"):
         assert f"    {field}\n" in out, field
     assert "    IO_PID=" in out and "    IO_OUTAGE_S=0.5\n" in out
-    assert "io_event" not in out.lower().replace("io_event=", "")
+    # Which camera went, by which name it is reopened, and that it came back.
+    for field in ("CAMERA_EVENT=gone", "CAMERA_EVENT=back", "DEVICE=/dev/video2",
+                  "LOGGER=vegbot.camera"):
+        assert f"    {field}\n" in out, field
+    assert "    OUTAGE_S=" in out
 
 
 def test_outside_systemd_it_is_stderr() -> None:

@@ -45,6 +45,7 @@ def _install(root: Path, *args: str) -> subprocess.CompletedProcess[str]:
 def test_service_install_into_a_root(tmp_path: Path) -> None:
     root = tmp_path / "root"
     _seed_venv(root)
+    had_build = (REPO / "build").exists()
     r = _install(root, "--service")
     assert r.returncode == 0, r.stdout + r.stderr
     unit = root / "etc/systemd/system/vegbot.service"
@@ -54,6 +55,7 @@ def test_service_install_into_a_root(tmp_path: Path) -> None:
     assert (root / "opt/vegbot/.venv/bin/vegbot").exists()
     assert (root / "opt/vegbot/docs/service.md").exists()  # the unit's Documentation=
     assert f"systemd-analyze verify: {unit} is clean" in r.stdout
+    assert had_build or not (REPO / "build").exists()  # built from a copy, not in the checkout
     assert "PID 1 is not systemd" in r.stdout
     wants = root / "etc/systemd/system/multi-user.target.wants/vegbot.service"
     assert wants.is_symlink() and os.readlink(wants) == "/etc/systemd/system/vegbot.service"

@@ -108,7 +108,12 @@ service_install() {
     fi
     # Not editable: the service runs what was installed, not whatever this checkout holds later.
     # shellcheck disable=SC2086
-    "$OPT/.venv/bin/python" -m pip install -q ${VEGBOT_PIP_ARGS:-} "$CHECKOUT"
+    # From a copy: building in the checkout would leave build/ behind in it.
+    local src
+    src=$(mktemp -d)
+    tar -C "$CHECKOUT" --exclude=./.venv --exclude=./.git --exclude=./build -cf - . | tar -C "$src" -xf -
+    "$OPT/.venv/bin/python" -m pip install -q ${VEGBOT_PIP_ARGS:-} "$src"
+    rm -rf "$src"
     rm -rf "$OPT/docs" && cp -r "$CHECKOUT/docs" "$OPT/docs"  # the unit's Documentation=
     if [ -e "$ETC/vegbot.toml" ]; then
         say "$ETC/vegbot.toml exists: kept as it is"

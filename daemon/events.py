@@ -1,12 +1,90 @@
-"""The replay event stream (DESIGN.md "Contracts"): one JSON object per line."""
+"""The event stream (docs/contracts.md): one JSON object per line, one TypedDict per type.
+
+These are the types every stage writes and every reader (score, curves, the audit log) reads;
+extra keys beyond the contract's are ours and scorers may ignore them."""
 
 from __future__ import annotations
 
 import json
+import math
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Literal, TypedDict
 
 from daemon.errors import DataError, VegbotError
+
+
+class DetectionEvent(TypedDict):
+    type: Literal["detection"]
+    camera: str
+    frame: int  # 0-based index in that camera's stream
+    t: float  # seconds, that camera's frame time
+    cx: float
+    cy: float
+    w: float
+    h: float
+    angle: float
+    track: int
+
+
+class LabelEvent(TypedDict):
+    type: Literal["label"]
+    track: int  # the anterior track
+    removed: bool
+    frame: int  # the posterior frame when the label was decided
+    t: float
+    posterior_track: int | None  # ours: the posterior track that proved the object present
+    moved: bool  # ours: found only within the moved tolerance
+
+
+class PredictionEvent(TypedDict):
+    type: Literal["prediction"]
+    track: int
+    frame: int  # the anterior frame when the track ended
+    t: float
+    p_remove: float
+    model: int  # version of the model that made it; 0 = none served yet
+
+
+Event = DetectionEvent | LabelEvent | PredictionEvent
+
+
+class PredictionLedger:
+    """The one join of predictions and labels: a label is judged by the last prediction its
+    track had when the label was made, stamped no later than the label (predict first, learn
+    afterwards). The pipeline (for the audit log and the prequential score) and `vegbot score`
+    both judge through it."""
+
+    def __init__(self) -> None:
+        self._latest: dict[int, PredictionEvent] = {}
+
+    def predicted(self, event: PredictionEvent) -> None:
+        self._latest[event["track"]] = event
+
+    def judge(self, track: int, label_t: float) -> PredictionEvent | None:
+        """The prediction that counts for `track`'s label made at label_t; forgotten after."""
+        p = self._latest.pop(track, None)
+        return p if p is not None and p["t"] <= label_t else None
+
+    def unlabelled(self) -> dict[int, PredictionEvent]:
+        """Tracks predicted that have no label (yet): their latest prediction."""
+        return dict(self._latest)
+
+
+def judge_stream(
+    events: Iterable[dict[str, Any]],
+) -> tuple[dict[int, PredictionEvent | None], dict[int, PredictionEvent]]:
+    """A recorded stream through the ledger, in order: for each labelled track the prediction
+    its label is judged by (None: none before it), and for each predicted track without a
+    label its latest prediction."""
+    ledger = PredictionLedger()
+    judged: dict[int, PredictionEvent | None] = {}
+    for e in events:
+        if e["type"] == "prediction":
+            ledger.predicted(e)  # type: ignore[arg-type]
+        elif e["type"] == "label":
+            judged[int(e["track"])] = ledger.judge(int(e["track"]), float(e.get("t", math.inf)))
+    return judged, ledger.unlabelled()
 
 
 class EventWriter:
@@ -18,11 +96,11 @@ class EventWriter:
             except OSError as e:
                 raise VegbotError(f"{path}: cannot write events: {e.strerror}") from None
 
-    def write(self, event: dict[str, Any]) -> None:
+    def write(self, event: Event) -> None:
         if self._fh is not None:
             self._fh.write(json.dumps(event, separators=(",", ":")) + "\n")
 
-    def write_all(self, events: list[dict[str, Any]]) -> None:
+    def write_all(self, events: Iterable[Event]) -> None:
         for e in events:
             self.write(e)
 
@@ -33,6 +111,7 @@ class EventWriter:
 
 
 def read_events(path: str | Path) -> list[dict[str, Any]]:
+    """Events as read from a file (any producer's): plain dicts, checked only for "type"."""
     events = []
     try:
         with open(path, encoding="utf-8") as fh:

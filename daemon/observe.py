@@ -13,9 +13,9 @@ import math
 import statistics
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 from daemon.config import ObserveConfig
+from daemon.events import LabelEvent
 from daemon.vision.belt import BeltMotion
 from daemon.vision.track import TrackSummary
 
@@ -28,6 +28,30 @@ class ObserveStats:
     orphans: int = 0  # posterior objects with no anterior origin (never labelled)
     merged: int = 0  # kept objects found inside a merged blob already claimed by a neighbour
     stitched: int = 0  # anterior tracks joined to an earlier track of the same object
+
+
+@dataclass(frozen=True)
+class Label:
+    """The observer's verdict on one anterior object: the learner's training example, the audit
+    row and the label event all come from this."""
+
+    track: TrackSummary  # the anterior track, stitched if the object had two
+    removed: bool
+    frame: int  # the posterior frame being processed when it was decided
+    t: float
+    posterior: TrackSummary | None  # the posterior track that proved it present; None: removed
+    moved: bool  # found only within the moved tolerance: the worker nudged it
+
+    def event(self) -> LabelEvent:
+        return {
+            "type": "label",
+            "track": self.track.id,
+            "removed": self.removed,
+            "frame": self.frame,
+            "t": round(self.t, 4),
+            "posterior_track": None if self.posterior is None else self.posterior.id,
+            "moved": self.moved,
+        }
 
 
 @dataclass
@@ -49,8 +73,6 @@ class Observer:
     # Learned correction to distance_cm from recent matches (a tape-measured distance is rarely
     # exact, and the speed estimate has a small bias).
     _offsets: deque[float] = field(default_factory=lambda: deque(maxlen=9))
-    # Tracks labelled since the last drain_labelled(), with the label: the learner's input.
-    labelled: list[tuple[TrackSummary, bool]] = field(default_factory=list)
 
     def add_anterior(self, track: TrackSummary) -> None:
         for i, other in enumerate(self.pending):
@@ -78,19 +100,19 @@ class Observer:
     def offset_cm(self) -> float:
         return statistics.median(self._offsets) if self._offsets else 0.0
 
-    def update(self, frame: int, t: float) -> list[dict[str, Any]]:
+    def update(self, frame: int, t: float) -> list[Label]:
         """Labels that can be called now (frame/t: the posterior frame being processed)."""
-        events = []
+        labels = []
         confirmed = self.belt.confirmed_odometer()
         for a in sorted(self.pending, key=lambda tr: tr.mark_cm):
             match, moved = self._match(a)
             if match is not None:
-                events.append(self._label(a, False, frame, t, match, moved))
+                labels.append(self._label(a, False, frame, t, match, moved))
                 continue
             if self._due(a):
-                events.append(self._label(a, True, frame, t, None, False))
+                labels.append(self._label(a, True, frame, t, None, False))
         self._prune(confirmed)
-        return events
+        return labels
 
     def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
         best, best_d = None, math.inf
@@ -138,9 +160,8 @@ class Observer:
         t: float,
         match: _Posterior | None,
         moved: bool,
-    ) -> dict[str, Any]:
+    ) -> Label:
         self.pending.remove(a)
-        self.labelled.append((a, removed))
         self.stats.labels += 1
         if removed:
             self.stats.removed += 1
@@ -152,19 +173,7 @@ class Observer:
                 self.stats.moved += 1
             else:
                 self._offsets.append(match.track.mark_cm - self.distance_cm - a.mark_cm)
-        return {
-            "type": "label",
-            "track": a.id,
-            "removed": removed,
-            "frame": frame,
-            "t": round(t, 4),
-            "posterior_track": None if match is None else match.track.id,
-            "moved": moved,
-        }
-
-    def drain_labelled(self) -> list[tuple[TrackSummary, bool]]:
-        out, self.labelled = self.labelled, []
-        return out
+        return Label(a, removed, frame, t, None if match is None else match.track, moved)
 
     def _prune(self, confirmed: float) -> None:
         """Posterior tracks too far downstream for any undecided anterior track to claim."""

@@ -23,6 +23,7 @@ from daemon.errors import SourceError
 from daemon.events import EventWriter
 from daemon.runtime.audit import AuditLog
 from daemon.runtime.live import LiveDaemon
+from daemon.runtime.pipeline import build_pipeline
 from daemon.runtime.sd_notify import Notifier, socket_address
 from daemon.sim.scenario import SimOptions, simulate
 from daemon.sources.paced import PacedFileSource
@@ -215,7 +216,7 @@ def test_unplugged_camera_stops_cleanly_after_flushing(clip: Path, tmp_path: Pat
     }
     audit = AuditLog(tmp_path / "audit.db")
     events = EventWriter(tmp_path / "events.jsonl")
-    daemon = LiveDaemon(cfg, sources, audit, events, Notifier({}))
+    daemon = LiveDaemon(build_pipeline(cfg, None), sources, audit, events, Notifier({}))
     with pytest.raises(SourceError) as err:
         daemon.run(threading.Event())
     audit.close()

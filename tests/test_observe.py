@@ -23,7 +23,7 @@ def drive(belt, obs, seconds, speed=50.0, t0=0.0):
     t = t0
     while t < t0 + seconds:
         belt.advance(t, [speed])
-        labels += obs.update(int(t * 30), t)
+        labels += [lab.event() for lab in obs.update(int(t * 30), t)]
         t += 1 / 30
     return labels, t
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from daemon.config import load_config
-from daemon.evaluate.prequential import PrequentialCounter
+from daemon.evaluate.prequential import judge_recorded
 from daemon.events import read_events
 from daemon.runtime.replay import run_replay
 
@@ -36,8 +36,7 @@ def test_models_only_get_newer_and_the_learner_learns(replayed_minute):
     versions = [e["model"] for e in events if e["type"] == "prediction"]
     assert versions == sorted(versions) and versions[-1] >= 3
     # Prequential, against the worker's labels, over the second half of the minute.
-    counter = PrequentialCounter(after_s=30.0, threshold=0.5)
-    counter.feed(events)
+    counter = judge_recorded(events, after_s=30.0, threshold=0.5)
     s = counter.score
     assert s.judged >= 25 and s.actually_removed >= 3
     assert s.accuracy >= 0.9 and s.accuracy > s.never_remove, vars(s)

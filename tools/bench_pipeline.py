@@ -27,7 +27,7 @@ import cv2  # noqa: E402
 from daemon.config import load_config  # noqa: E402
 from daemon.observe import Observer  # noqa: E402
 from daemon.runtime import pipeline  # noqa: E402
-from daemon.runtime.pipeline import CAMERAS, Pipeline  # noqa: E402
+from daemon.runtime.pipeline import CAMERAS, build_pipeline  # noqa: E402
 from daemon.sources.source import Frame, open_source  # noqa: E402
 from daemon.vision import crops  # noqa: E402
 from daemon.vision.detect import Detector  # noqa: E402
@@ -72,7 +72,7 @@ def run_once(cfg: Any, frames: list[tuple[str, Frame]]) -> tuple[float, dict[str
         for (cls, name, fn), stage in zip(saved, ("detect", "track", "observe"), strict=True):
             setattr(cls, name, timed(stage, fn, acc))
         pipeline.crop_object = timed("crops", crops.crop_object, acc)  # type: ignore[assignment]
-        pipe = Pipeline(cfg)
+        pipe = build_pipeline(cfg, None)
         t0 = time.perf_counter()
         for name, frame in frames:
             pipe.process(name, frame)

@@ -13,12 +13,11 @@ import cv2
 from daemon.config import DetectConfig, Point, TrackConfig
 from daemon.errors import VegbotError
 from daemon.events import EventWriter
+from daemon.runtime.pipeline import Camera, build_camera
 from daemon.runtime.progress import Progress
 from daemon.sources.source import VideoFileSource, open_source
 from daemon.vision.annotate import draw
-from daemon.vision.belt import BeltFrame, BeltMotion
-from daemon.vision.detect import Detector
-from daemon.vision.track import Tracker
+from daemon.vision.belt import BeltMotion
 
 
 @dataclass
@@ -68,7 +67,7 @@ def run_detect(
     writer_events = EventWriter(events_path)
     belt = BeltMotion(cam.speed_cm_s)
     video = None
-    detector = tracker = None
+    view: Camera | None = None
     bar = Progress(
         source.frame_count if isinstance(source, VideoFileSource) else 0,
         enabled=progress and sys.stderr.isatty(),
@@ -79,33 +78,37 @@ def run_detect(
     try:
         for frame in source:
             h, w = frame.image.shape[:2]
-            if detector is None or tracker is None:
-                geom = BeltFrame(cam.direction, cam.px_per_cm, w, h)
-                detector = Detector(cam.detect, (w, h), cam.roi, cam.px_per_cm)
-                tracker = Tracker(cam.name, cam.track, geom, belt)
+            if view is None:
+                view = build_camera(
+                    cam.name,
+                    (w, h),
+                    detect=cam.detect,
+                    track=cam.track,
+                    direction=cam.direction,
+                    px_per_cm=cam.px_per_cm,
+                    roi=cam.roi,
+                    belt=belt,
+                )
                 video = _open_video(out_video, w, h, cam.fps)
             frames += 1
-            blobs = detector.detect(
+            blobs = view.detector.detect(
                 frame.image, learn=belt.speed_cm_s >= cam.detect.freeze_below_cm_s
             )
             drawn: list = []
             if blobs is not None:
-                update = tracker.update(frame.index, frame.t, blobs)
+                update = view.tracker.update(frame.index, frame.t, blobs)
                 belt.advance(frame.t, update.speed_samples)
                 for e in update.detections:
                     writer_events.write(e)
                     ids.add(e["track"])
                 detections += len(update.detections)
-                live = {
-                    id(tr.last.blob): tr.id for tr in tracker.active if tr.last.frame == frame.index
-                }
-                drawn = [(b, live.get(id(b))) for b in blobs]
+                drawn = list(zip(blobs, update.blob_tracks, strict=True))
             if video is not None:
                 caption = f"frame {frame.index}  tracks {len(ids)}"
                 video.write(draw(frame.image, cam.roi, drawn, caption))
             bar.step()
-        if tracker is not None:
-            update = tracker.flush()
+        if view is not None:
+            update = view.tracker.flush()
             writer_events.write_all(update.detections)
             detections += len(update.detections)
             ids.update(e["track"] for e in update.detections)
@@ -118,11 +121,11 @@ def run_detect(
     return DetectSummary(
         frames=frames,
         corrupt=source.stats.corrupt,
-        rejected=detector.stats.rejected if detector else 0,
+        rejected=view.detector.stats.rejected if view else 0,
         tracks=len(ids),
         detections=detections,
-        noise_tracks=tracker.noise_tracks if tracker else 0,
-        intrusions=tracker.intrusions if tracker else 0,
+        noise_tracks=view.tracker.noise_tracks if view else 0,
+        intrusions=view.tracker.intrusions if view else 0,
         seconds=time.perf_counter() - t0,
         speed_cm_s=belt.speed_cm_s,
         track_ids=sorted(ids),

@@ -1,44 +1,43 @@
 """Prequential score against the observer's own labels: what the daemon can know without ground
-truth. Each labelled track is judged by its last prediction made before its label (predict
-first, learn afterwards), over tracks predicted after a given belt time. The counts and rates are
-Table II's (daemon.evaluate.score.AgreementScore), with the labels standing in for the truth."""
+truth. Each labelled track is judged by the prediction the pipeline's ledger gives it (its last
+before the label: predict first, learn afterwards), over tracks predicted after a given belt
+time. The counts and rates are Table II's (daemon.evaluate.score.AgreementScore), with the labels
+standing in for the truth."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from typing import Any
 
 from daemon.evaluate.score import AgreementScore, tally
+from daemon.events import PredictionEvent, judge_stream
 
 
 class PrequentialCounter:
-    """Fed the event stream as it is written; predictions are held until their label."""
-
     def __init__(self, after_s: float, threshold: float) -> None:
         self.after_s = after_s
         self.threshold = threshold
         self.score = AgreementScore()
         self.unpredicted = 0  # labelled tracks with no prediction before the label: wrong
-        self._last: dict[int, dict[str, Any]] = {}
 
-    def feed(self, events: Iterable[dict[str, Any]]) -> None:
-        for e in events:
-            kind = e.get("type")
-            if kind == "prediction":
-                self._last[e["track"]] = e
-            elif kind == "label":
-                self._judge(e)
-
-    def _judge(self, label: dict[str, Any]) -> None:
-        pred = self._last.pop(label["track"], None)
-        if pred is not None and pred["t"] > label["t"]:
-            pred = None
-        removed = bool(label["removed"])
-        if pred is None:
-            if label["t"] >= self.after_s:
+    def judge(self, removed: bool, label_t: float, prediction: PredictionEvent | None) -> None:
+        if prediction is None:
+            if label_t >= self.after_s:
                 self.unpredicted += 1
                 tally(self.score, None, removed)
             return
-        if pred["t"] >= self.after_s:
-            said = pred["model"] > 0 and pred["p_remove"] >= self.threshold
+        if prediction["t"] >= self.after_s:
+            said = prediction["model"] > 0 and prediction["p_remove"] >= self.threshold
             tally(self.score, said, removed)
+
+
+
+def judge_recorded(
+    events: list[dict[str, Any]], after_s: float, threshold: float
+) -> PrequentialCounter:
+    """The same score from a recorded event stream (what replay computed as it ran)."""
+    counter = PrequentialCounter(after_s, threshold)
+    judged, _ = judge_stream(events)
+    for e in events:
+        if e["type"] == "label":
+            counter.judge(bool(e["removed"]), float(e["t"]), judged[int(e["track"])])
+    return counter

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from daemon.evaluate.truth import Truth
+from daemon.events import judge_stream
 from daemon.vision.matching import greedy_pairs
 
 DEFAULT_AFTER_MINUTE = 10.0
@@ -380,17 +381,14 @@ def _score_labels(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> L
 def _records(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> list[ObjectRecord]:
     """An object's track is the one its label came from (as in label scoring); an object never
     labelled takes its strongest track that made a prediction. The prediction that counts is
-    that track's last one made no later than the track's label."""
+    the one the ledger judges that track's label by (daemon.events.PredictionLedger), or, with
+    no label, the track's latest."""
     track_obj = _track_objects(votes)
     labels = _labels(events)
-    preds: dict[int, list[tuple[float, int, float, int]]] = defaultdict(list)
-    for n, e in enumerate(events):
-        if e["type"] == "prediction":
-            preds[int(e["track"])].append(
-                (float(e.get("t", 0.0)), n, float(e["p_remove"]), int(e.get("model", 0)))
-            )
+    judged_by, unlabelled = judge_stream(events)
+    predicted_tracks = {int(e["track"]) for e in events if e["type"] == "prediction"}
     labelled = _strongest(labels, track_obj)
-    predicted = _strongest(preds, track_obj)
+    predicted = _strongest(predicted_tracks, track_obj)
     judged = {o.id for o in _judgeable(truth)}
     out = []
     for o in truth.objects:
@@ -398,17 +396,15 @@ def _records(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> list[O
             continue
         tr = labelled.get(o.id, predicted.get(o.id))
         label_t = labels[tr][1] if tr in labels else None
-        limit = math.inf if label_t is None else label_t
-        valid = [p for p in preds.get(tr, []) if p[0] <= limit] if tr is not None else []
-        last = max(valid, default=None)
+        last = None if tr is None else judged_by[tr] if tr in labels else unlabelled.get(tr)
         out.append(
             ObjectRecord(
                 id=o.id,
                 t_enter=o.frames["anterior"][0][0] / truth.fps,
                 removed=o.removed,
                 target=o.target,
-                p_remove=None if last is None else last[2],
-                model=None if last is None else last[3],
+                p_remove=None if last is None else float(last["p_remove"]),
+                model=None if last is None else int(last.get("model", 0)),
                 label_t=label_t,
                 judged=o.id in judged,
             )

@@ -12,9 +12,9 @@ from __future__ import annotations
 import logging
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
 
 from daemon.config import LearnConfig
+from daemon.events import PredictionEvent
 from daemon.learn.net import prepare
 from daemon.learn.process import LearnerProcess
 from daemon.serve.infer import InferenceThread, Prediction, Predictor
@@ -43,7 +43,8 @@ class LearningStage:
                                                    cfg.infer_threads))
         self.anterior_frame = 0
         self.predictions = 0
-        self._pending: list[tuple[dict[str, Any], Future[Prediction]]] = []
+        # Asked for, not yet written: (track, frame, t) and the inference thread's answer.
+        self._pending: list[tuple[tuple[int, int, float], Future[Prediction]]] = []
 
     @property
     def model(self) -> int:
@@ -59,8 +60,7 @@ class LearningStage:
             return
         version = self.learner.serving_version() if self.deterministic else None
         future = self.inference.submit(prepare(track.crops, self.cfg.input_size), version)
-        event = {"type": "prediction", "track": track.id, "frame": frame, "t": round(t, 4)}
-        self._pending.append((event, future))
+        self._pending.append(((track.id, frame, t), future))
 
     def on_label(self, track: TrackSummary, removed: bool) -> None:
         if track.crops:
@@ -68,21 +68,30 @@ class LearningStage:
                 self.anterior_frame, removed, prepare(track.crops, self.cfg.input_size)
             )
 
-    def events(self) -> list[dict[str, Any]]:
+    def events(self) -> list[PredictionEvent]:
         """Finished predictions, in the order they were asked for. Replay waits for each, so the
         event stream is the same on every run; live takes only those already done."""
-        out = []
+        out: list[PredictionEvent] = []
         while self._pending:
-            event, future = self._pending[0]
+            (track, frame, t), future = self._pending[0]
             if not (self.deterministic or future.done()):
                 break
             self._pending.pop(0)
             p = future.result()
-            out.append({**event, "p_remove": round(p.p_remove, 4), "model": p.model})
+            out.append(
+                {
+                    "type": "prediction",
+                    "track": track,
+                    "frame": frame,
+                    "t": round(t, 4),
+                    "p_remove": round(p.p_remove, 4),
+                    "model": p.model,
+                }
+            )
             self.predictions += 1
         return out
 
-    def close(self) -> list[dict[str, Any]]:
+    def close(self) -> list[PredictionEvent]:
         """The last predictions, then stop inference and checkpoint the learner."""
         self.deterministic = True  # wait for what is still in flight
         out = self.events()

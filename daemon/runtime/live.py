@@ -23,15 +23,13 @@ from typing import Any
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
-from daemon.learn.stage import LearningStage
 from daemon.runtime.audit import AuditLog, AuditRow
-from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.runtime.pipeline import CAMERAS, JudgedLabel, Output, Pipeline, build_pipeline
 from daemon.runtime.sd_notify import Notifier, watchdog_interval
 from daemon.sources.capture import Capture
 from daemon.sources.merge import EndOfStreams, Merger
 from daemon.sources.paced import PacedFileSource
 from daemon.sources.source import FrameSource, V4L2Source
-from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.live")
 
@@ -55,19 +53,6 @@ def open_live_source(source: str, fps: float) -> FrameSource:
 
 
 @dataclass
-class AuditedPipeline(Pipeline):
-    """Keeps each finished anterior track's summary until it is labelled, for its audit row."""
-
-    summaries: dict[int, TrackSummary] = field(default_factory=dict)
-
-    def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
-        for tr in tracks:
-            if tr.camera == "anterior":
-                self.summaries[tr.id] = tr
-        super()._finished(tracks, frame, t)
-
-
-@dataclass
 class LiveStats:
     frames: int = 0
     per_camera: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
@@ -79,16 +64,9 @@ class Processor:
     """The processing thread: merged frames through the pipeline; labels to audit/events/log."""
 
     def __init__(
-        self,
-        cfg: Config,
-        merger: Merger,
-        audit: AuditLog,
-        events: EventWriter,
-        learning: LearningStage | None = None,
+        self, pipe: Pipeline, merger: Merger, audit: AuditLog, events: EventWriter
     ) -> None:
-        self.pipe = AuditedPipeline(cfg)
-        self.pipe.learning = learning
-        self.predictions: dict[int, dict[str, Any]] = {}  # track -> its latest prediction
+        self.pipe = pipe
         self.merger = merger
         self.audit = audit
         self.events = events
@@ -121,43 +99,40 @@ class Processor:
         except Exception:
             log.exception("pipeline flush failed; labels decided before it are kept")
 
-    def _handle(self, events: list[dict[str, Any]]) -> None:
-        for e in events:
-            self.events.write(e)
-            if e["type"] == "label":
-                self._label(e)
-            elif e["type"] == "prediction":
-                self.predictions[e["track"]] = e
+    def _handle(self, out: Output) -> None:
+        self.events.write_all(out.events)
+        for judged in out.labels:
+            self._label(judged)
 
-    def _label(self, e: dict[str, Any]) -> None:
+    def _label(self, judged: JudgedLabel) -> None:
+        label, tr, pred = judged.label, judged.label.track, judged.prediction
         self.stats.labels += 1
-        self.stats.removed += bool(e["removed"])
-        tr = self.pipe.summaries.pop(e["track"], None)
-        pred = self.predictions.pop(e["track"], None)
+        self.stats.removed += label.removed
+        served = pred is not None and pred["model"] > 0
         self.audit.record(
             AuditRow(
-                track=e["track"],
-                posterior_track=e.get("posterior_track"),
-                first_t=None if tr is None else round(tr.first_t, 4),
-                last_t=None if tr is None else round(tr.last_t, 4),
-                mark_cm=None if tr is None else round(tr.mark_cm, 2),
-                across_cm=None if tr is None else round(tr.across_cm, 2),
-                radius_cm=None if tr is None else round(tr.radius_cm, 2),
-                label_t=e["t"],
-                label_frame=e["frame"],
-                removed=bool(e["removed"]),
-                moved=bool(e.get("moved", False)),
+                track=tr.id,
+                posterior_track=None if label.posterior is None else label.posterior.id,
+                first_t=round(tr.first_t, 4),
+                last_t=round(tr.last_t, 4),
+                mark_cm=round(tr.mark_cm, 2),
+                across_cm=round(tr.across_cm, 2),
+                radius_cm=round(tr.radius_cm, 2),
+                label_t=round(label.t, 4),
+                label_frame=label.frame,
+                removed=label.removed,
+                moved=label.moved,
                 labelled_at=time.time(),
-                prediction=None if pred is None or not pred["model"] else pred["p_remove"],
-                model_version=None if pred is None or not pred["model"] else str(pred["model"]),
+                prediction=pred["p_remove"] if served and pred is not None else None,
+                model_version=str(pred["model"]) if served and pred is not None else None,
             )
         )
-        verdict = "removed by the worker" if e["removed"] else "kept"
+        verdict = "removed by the worker" if label.removed else "kept"
         log.info(
             "object %d %s",
-            e["track"],
+            tr.id,
             verdict,
-            extra={"TRACK": e["track"], "REMOVED": int(bool(e["removed"])), "CAMERA": "anterior"},
+            extra={"TRACK": tr.id, "REMOVED": int(label.removed), "CAMERA": "anterior"},
         )
 
 
@@ -166,17 +141,16 @@ class LiveDaemon:
 
     def __init__(
         self,
-        cfg: Config,
+        pipe: Pipeline,
         sources: dict[str, FrameSource],
         audit: AuditLog,
         events: EventWriter,
         notifier: Notifier,
-        learning: LearningStage | None = None,
     ) -> None:
         self.wake = threading.Condition()
         self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
         self.merger = Merger(self.captures, self.wake)
-        self.processor = Processor(cfg, self.merger, audit, events, learning)
+        self.processor = Processor(pipe, self.merger, audit, events)
         self.audit = audit
         self.notifier = notifier
         self.ready = False
@@ -281,20 +255,18 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     sources = _open_sources(cfg)
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
-    learning: LearningStage | None = None
     try:
         audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
             log.info("%s camera: %s", name, src.describe(), extra={"CAMERA": name})
-        if cfg.learn.enabled:
-            # Live always continues from the checkpoint: a restart must not forget.
-            learning = LearningStage(
-                cfg.learn, state_dir, cfg.cameras.fps, resume=True, deterministic=False
-            )
-            log.info("learner process %d started", learning.learner.pid)
-        daemon = LiveDaemon(cfg, sources, audit, events, notifier, learning)
+        # Live always continues from the checkpoint (a restart must not forget), and never
+        # waits for the learner.
+        pipe = build_pipeline(cfg, state_dir, resume=True, deterministic=False)
+        if pipe.learning is not None:
+            log.info("learner process %d started", pipe.learning.learner.pid)
+        daemon = LiveDaemon(pipe, sources, audit, events, notifier)
         stop = threading.Event()
         with _stop_on_signals(stop) as signals:
             daemon.run(stop)

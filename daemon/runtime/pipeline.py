@@ -1,19 +1,22 @@
-"""The wiring: camera frames in, detection and label events out. One place connects the stages;
+"""The pipeline: camera frames in, events and judged labels out. One place connects the stages;
 each stage knows nothing of the others.
 
-    frame ─► detect ─► track ─┬─► crops (anterior) ─► learning: predictions
-                              └─► observe (both cameras) ─► labels ─► learning: training
+    frame ─► detect ─► track ─┬─► crops (anterior) ─► learning: predictions ─► ledger
+                              └─► observe (both cameras) ─► labels ─┬─► learning: training
+                                                                    └─► ledger ─► JudgedLabel
 """
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
 
-from daemon.config import Config
+from daemon.config import Config, DetectConfig, Point, TrackConfig
+from daemon.events import Event, PredictionEvent, PredictionLedger
 from daemon.learn.stage import LearningStage
-from daemon.observe import Observer
+from daemon.observe import Label, Observer
 from daemon.sources.source import Frame
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.crops import crop_object
@@ -30,9 +33,68 @@ class Camera:
     tracker: Tracker
 
 
+def build_camera(
+    name: str,
+    size: tuple[int, int],
+    *,
+    detect: DetectConfig,
+    track: TrackConfig,
+    direction: str,
+    px_per_cm: float,
+    roi: tuple[Point, ...] | None,
+    belt: BeltMotion,
+    ids: Iterator[int] | None = None,
+    keep_crops: int = 8,
+) -> Camera:
+    """One camera's detector and tracker, for an image of `size` (w, h): the same for the
+    two-camera pipeline and for `vegbot detect`."""
+    w, h = size
+    geom = BeltFrame(direction, px_per_cm, w, h)
+    detector = Detector(detect, (w, h), roi, px_per_cm)
+    return Camera(geom, detector, Tracker(name, track, geom, belt, ids, keep_crops))
+
+
+def build_pipeline(
+    cfg: Config, state_dir: Path | None, *, resume: bool = False, deterministic: bool = True
+) -> Pipeline:
+    """The one place a pipeline is put together, for replay and live alike. With [learn]
+    enabled and a state directory, it learns: a learner process and an inference thread whose
+    models, checkpoints and state live under state_dir. deterministic: replay waits for each
+    prediction and hand-off, so the event stream is the same on every run; live never waits."""
+    learning = None
+    if cfg.learn.enabled and state_dir is not None:
+        learning = LearningStage(
+            cfg.learn, state_dir, cfg.cameras.fps, resume=resume, deterministic=deterministic
+        )
+    return Pipeline(cfg, learning)
+
+
+@dataclass(frozen=True)
+class JudgedLabel:
+    """A label with the prediction it is judged by (the last one its track had; None: the
+    object was never predicted): what the audit log records and the prequential score counts."""
+
+    label: Label
+    prediction: PredictionEvent | None
+
+
+@dataclass
+class Output:
+    """What one step of the pipeline produced, in the order it happened."""
+
+    events: list[Event] = field(default_factory=list)
+    labels: list[JudgedLabel] = field(default_factory=list)
+
+    def __iadd__(self, other: Output) -> Output:
+        self.events += other.events
+        self.labels += other.labels
+        return self
+
+
 @dataclass
 class Pipeline:
     cfg: Config
+    learning: LearningStage | None = None
     belt: BeltMotion = field(init=False)
     observer: Observer = field(init=False)
     cameras: dict[str, Camera] = field(default_factory=dict)
@@ -40,7 +102,7 @@ class Pipeline:
     detections: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     track_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     skipped: dict[str, int] = field(default_factory=dict)  # frames each camera lost, as measured
-    learning: LearningStage | None = None
+    ledger: PredictionLedger = field(default_factory=PredictionLedger)
 
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
@@ -61,16 +123,21 @@ class Pipeline:
             return cam
         c = self.cfg.cameras
         h, w = frame.image.shape[:2]
-        geom = BeltFrame(self.cfg.belt.direction, c.px_per_cm, w, h)
-        camcfg = c.anterior if name == "anterior" else c.posterior
-        det = Detector(self.cfg.detect, (w, h), camcfg.roi, c.px_per_cm)
-        tracker = Tracker(
-            name, self.cfg.track, geom, self.belt, self._ids, self.cfg.crops.per_track
+        cam = build_camera(
+            name,
+            (w, h),
+            detect=self.cfg.detect,
+            track=self.cfg.track,
+            direction=self.cfg.belt.direction,
+            px_per_cm=c.px_per_cm,
+            roi=(c.anterior if name == "anterior" else c.posterior).roi,
+            belt=self.belt,
+            ids=self._ids,
+            keep_crops=self.cfg.crops.per_track,
         )
-        cam = Camera(geom, det, tracker)
         self.cameras[name] = cam
         if name == "posterior":
-            self.observer.posterior_half_view_cm = geom.half_view_cm()
+            self.observer.posterior_half_view_cm = cam.geom.half_view_cm()
         return cam
 
     def clock(self, name: str, frame: Frame) -> float:
@@ -78,7 +145,7 @@ class Pipeline:
         known to have lost (see Tracker.skipped_frames)."""
         return frame.t + self.skipped.get(name, 0) / self.cfg.cameras.fps
 
-    def process(self, name: str, frame: Frame) -> list[dict[str, Any]]:
+    def process(self, name: str, frame: Frame) -> Output:
         """One frame of one camera; frames must arrive in time order across both cameras."""
         cam = self._camera(name, frame)
         self.frames[name] += 1
@@ -86,7 +153,7 @@ class Pipeline:
         blobs = cam.detector.detect(frame.image, learn=moving)
         if blobs is None:
             self.belt.advance(self.clock(name, frame), [])
-            return []
+            return Output()
         lost = cam.tracker.skipped_frames(self.clock(name, frame), blobs, 1 / self.cfg.cameras.fps)
         self.skipped[name] = self.skipped.get(name, 0) + lost
         t = self.clock(name, frame)
@@ -96,8 +163,8 @@ class Pipeline:
             crops = [None if b.clipped else crop_object(frame.image, b, size) for b in blobs]
         update = cam.tracker.update(frame.index, t, blobs, crops)
         self.belt.advance(t, update.speed_samples)
-        events = update.detections
-        self.detections[name] += len(events)
+        out = Output(events=list(update.detections))
+        self.detections[name] += len(update.detections)
         if name == "anterior":
             self._last_anterior = (frame.index, t)
             if self.learning is not None:
@@ -105,16 +172,26 @@ class Pipeline:
         self._finished(update.finished, frame.index, t)
         if name == "posterior":
             self._last_posterior = (frame.index, t)
-            events += self.observer.update(frame.index, t)
-        return events + self._learn()
+            out += self._labelled(self.observer.update(frame.index, t))
+        out += self._predictions()
+        return out
 
-    def _learn(self) -> list[dict[str, Any]]:
-        labelled = self.observer.drain_labelled()
+    def _labelled(self, labels: list[Label]) -> Output:
+        out = Output()
+        for label in labels:
+            out.events.append(label.event())
+            out.labels.append(JudgedLabel(label, self.ledger.judge(label.track.id, label.t)))
+            if self.learning is not None:
+                self.learning.on_label(label.track, label.removed)
+        return out
+
+    def _predictions(self, final: bool = False) -> Output:
         if self.learning is None:
-            return []
-        for track, removed in labelled:
-            self.learning.on_label(track, removed)
-        return self.learning.events()
+            return Output()
+        made = self.learning.close() if final else self.learning.events()
+        for p in made:
+            self.ledger.predicted(p)
+        return Output(events=list(made))
 
     def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
         for tr in tracks:
@@ -126,19 +203,18 @@ class Pipeline:
             else:
                 self.observer.add_posterior(tr)
 
-    def flush(self) -> list[dict[str, Any]]:
-        events: list[dict[str, Any]] = []
+    def flush(self) -> Output:
+        out = Output()
         for name in CAMERAS:
             cam = self.cameras.get(name)
             if cam is not None:
                 update = cam.tracker.flush()
-                events += update.detections
+                out.events += update.detections
                 self.detections[name] += len(update.detections)
                 last = self._last_anterior if name == "anterior" else self._last_posterior
                 self._finished(update.finished, *last)
-        events += self.observer.update(*self._last_posterior)
+        out += self._labelled(self.observer.update(*self._last_posterior))
         self.observer.finish()
-        events += self._learn()
-        if self.learning is not None:
-            events += self.learning.close()
-        return events
+        out += self._predictions()
+        out += self._predictions(final=True)
+        return out

@@ -12,8 +12,7 @@ from daemon.config import Config
 from daemon.evaluate.prequential import PrequentialCounter
 from daemon.evaluate.score import AgreementScore
 from daemon.events import EventWriter
-from daemon.learn.stage import LearningStage
-from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.runtime.pipeline import CAMERAS, Output, build_pipeline
 from daemon.runtime.progress import Progress
 from daemon.sources.source import Frame, Prefetcher, VideoFileSource, open_source
 
@@ -121,13 +120,20 @@ def _replay(
     }
     total = sum(s.frame_count for s in sources.values() if isinstance(s, VideoFileSource))
     feeds = {name: Prefetcher(src) for name, src in sources.items()}
-    pipe = Pipeline(cfg)
+    pipe = build_pipeline(
+        cfg,
+        None if learn is None else learn[0],
+        resume=learn is not None and learn[1],
+        deterministic=True,
+    )
     writer = EventWriter(events_path)
     counter = PrequentialCounter(60.0 * after_minute, cfg.learn.threshold)
-    if learn is not None:
-        pipe.learning = LearningStage(
-            cfg.learn, learn[0], cfg.cameras.fps, resume=learn[1], deterministic=True
-        )
+
+    def emit(out: Output) -> None:
+        writer.write_all(out.events)
+        for j in out.labels:
+            counter.judge(j.label.removed, j.label.t, j.prediction)
+
     bar = Progress(total, enabled=progress and sys.stderr.isatty())
     t0 = time.perf_counter()
     last_t = 0.0
@@ -142,17 +148,13 @@ def _replay(
             # tracks feed the belt speed the posterior uses.
             name = min(heads, key=lambda n: (pipe.clock(n, heads[n]), CAMERAS.index(n)))
             frame = heads.pop(name)
-            events = pipe.process(name, frame)
-            writer.write_all(events)
-            counter.feed(events)
+            emit(pipe.process(name, frame))
             last_t = max(last_t, pipe.clock(name, frame))
             following = feeds[name].next()
             if following is not None:
                 heads[name] = following
             bar.step()
-        events = pipe.flush()
-        writer.write_all(events)
-        counter.feed(events)
+        emit(pipe.flush())
     finally:
         if pipe.learning is not None and pipe.learning.learner.alive:
             pipe.learning.close()  # an interrupted replay still stops the learner process

@@ -11,12 +11,12 @@ import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
 from daemon.config import TrackConfig
+from daemon.events import DetectionEvent
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.detect import Blob
 from daemon.vision.matching import greedy_pairs
@@ -66,9 +66,12 @@ class TrackSummary:
 
 @dataclass
 class TrackUpdate:
-    detections: list[dict[str, Any]] = field(default_factory=list)
+    detections: list[DetectionEvent] = field(default_factory=list)
     finished: list[TrackSummary] = field(default_factory=list)
     speed_samples: list[float] = field(default_factory=list)
+    # The association, per blob of this frame (same order): the id of the track it joined or
+    # started, or None when that track ended with this frame.
+    blob_tracks: list[int | None] = field(default_factory=list)
 
 
 class Tracker:
@@ -104,18 +107,20 @@ class Tracker:
         crops = crops if crops is not None else [None] * len(blobs)
         matched = self._associate(t, blobs)
         taken = set()
+        owner: list[Track | None] = [None] * len(blobs)
         for track, j in matched:
             prev = track.last
             obs = Observation(frame, t, blobs[j], crops[j])
             track.obs.append(obs)
             track.missed = 0
             taken.add(j)
+            owner[j] = track
             self._speed_sample(prev, obs, out.speed_samples)
         for j, blob in enumerate(blobs):
             if j not in taken:
-                self.active.append(
-                    Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
-                )
+                track = Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
+                self.active.append(track)
+                owner[j] = track
         still = []
         for track in self.active:
             if track.obs[-1].frame != frame:
@@ -126,6 +131,8 @@ class Tracker:
                 self._emit(track, out.detections, final=False)
                 still.append(track)
         self.active = still
+        alive = {id(tr) for tr in still}
+        out.blob_tracks = [tr.id if tr is not None and id(tr) in alive else None for tr in owner]
         return out
 
     def skipped_frames(self, t: float, blobs: list[Blob], frame_dt: float) -> int:
@@ -218,7 +225,7 @@ class Tracker:
         along = self.geom.along_cm(px, py)
         return along - track.last.blob.radius / self.geom.px_per_cm > self.geom.half_view_cm()
 
-    def _emit(self, track: Track, events: list[dict[str, Any]], final: bool) -> None:
+    def _emit(self, track: Track, events: list[DetectionEvent], final: bool) -> None:
         if len(track.obs) < self.cfg.min_hits:
             return
         full = track.full_views()
@@ -232,7 +239,7 @@ class Tracker:
 
     def _detection(
         self, track: Track, obs: Observation, full: list[Observation]
-    ) -> dict[str, Any] | None:
+    ) -> DetectionEvent | None:
         b = obs.blob
         cx, cy, w, h, angle = b.cx, b.cy, b.w, b.h, b.angle
         if b.clipped and full:

@@ -1,4 +1,4 @@
-"""The scene config (DESIGN.md "Contracts") plus detector, tracker, observer and crop settings.
+"""The scene config (docs/contracts.md) plus detector, tracker, observer and crop settings.
 
 Defaults are the paper's values where the paper gives one (MOG2 as OpenCV ships it, tolerance d =
 radius of the circumscribing circle, 64x64 crops)."""

@@ -1,4 +1,4 @@
-"""The replay event stream (DESIGN.md "Contracts"): one JSON object per line."""
+"""The replay event stream (docs/contracts.md, "Replay events"): one JSON object per line."""
 
 from __future__ import annotations
 

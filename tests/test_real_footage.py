@@ -1,5 +1,6 @@
 """Footage we did not make: a phone above a small conveyor, three snack packets crossing it, a
-hand placing them, feet below the belt (../shared/data/real/README.md)."""
+hand placing them, feet below the belt. It is `conveyor_belt.mp4` from the public repository
+threezinedine/delta-robot-communication (MIT licence, (c) 2022 Nguyen The Thao)."""
 
 import json
 from pathlib import Path

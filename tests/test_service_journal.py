@@ -1,6 +1,6 @@
 """Logging to a real journald: systemd-journald started in a private mount namespace with a tmpfs
-over /run (and /var/log/journal), so the host's journal is untouched (NOTES.md). Without journald
-JournalHandler drops messages silently, so only reading them back proves anything."""
+over /run (and /var/log/journal), so the host's journal is untouched (docs/method.md). Without
+journald JournalHandler drops messages silently, so only reading them back proves anything."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """systemd/vegbot.service passes `systemd-analyze verify` (offline), with nothing on stderr:
-verify exits 0 on directives it ignores, so an empty stderr is the real check (NOTES.md)."""
+verify exits 0 on directives it ignores, so an empty stderr is the real check (docs/method.md)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """`vegbot score`: the paper's Table I (detection accuracy per camera), label accuracy, and Table II
 (selective identification).
 
-Detection (DESIGN.md "Scoring"): a detection is correct when its centre lies within the radius of
-an object's circumscribing circle, one detection per object; per camera,
+Detection (docs/contracts.md, "Scoring"): a detection is correct when its centre lies within
+the radius of an object's circumscribing circle, one detection per object; per camera,
 accuracy = matched / (ground-truth objects + unmatched detections), over all frames.
 
 Labels: each anterior track is the object most of its detections matched. Every object that

@@ -1,4 +1,4 @@
-"""Reading the simulator's (or anyone's) ground truth, DESIGN.md "Ground truth"."""
+"""Reading the simulator's (or anyone's) ground truth, docs/contracts.md "Ground truth"."""
 
 from __future__ import annotations
 

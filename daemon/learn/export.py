@@ -2,7 +2,7 @@
 
 The TorchScript exporter (dynamo=False) is used: it needs no extra package, writes one file and
 takes 30-190 ms here; the dynamo exporter needs onnxscript, takes seconds the first time and may
-write a separate weights file (NOTES.md)."""
+write a separate weights file (docs/method.md)."""
 
 from __future__ import annotations
 

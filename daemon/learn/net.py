@@ -3,7 +3,7 @@
 
 BatchNorm is the normalisation layer rather than the paper's local response normalisation: LRN
 exports to ONNX as about a hundred If/Pad/AvgPool nodes and doubles the training cost here
-(NOTES.md), BatchNorm exports as one node and folds into the convolution at inference."""
+(docs/method.md), BatchNorm exports as one node and folds into the convolution at inference."""
 
 from __future__ import annotations
 

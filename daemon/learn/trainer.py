@@ -1,6 +1,6 @@
 """The learner proper: RMSProp steps on the training memory, exports and checkpoints.
 
-It runs in the learner process (learner_proc.py) and knows nothing of cameras: labelled crops
+It runs in the learner process (process.py) and knows nothing of cameras: labelled crops
 come in, ONNX models and checkpoints go out. Every random draw comes from one generator seeded
 by the config, and torch runs single-threaded by default, so the same inputs give the same
 weights — replay is deterministic."""

@@ -276,7 +276,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     import cv2
 
     # One OpenCV thread: the pipeline has a whole frame interval per frame, and extra threads
-    # cost ~50 % more CPU for ~20 % less latency (NOTES.md, "CPU cost").
+    # cost ~50 % more CPU for ~20 % less latency (docs/method.md, "CPU").
     cv2.setNumThreads(1)
     sources = _open_sources(cfg)
     audit = events = notifier = None

@@ -1,8 +1,8 @@
 """Writing what the simulator knows: scene.toml (the scene contract) and truth.json.
 
-Both follow the contracts in DESIGN.md. scene.toml carries only the contract's keys (a strict
-config reader must accept it); truth.json carries the contract's fields plus extras that scorers
-and tests may use, which readers of the contract simply ignore.
+Both follow the contracts in docs/contracts.md. scene.toml carries only the contract's keys (a
+strict config reader must accept it); truth.json carries the contract's fields plus extras that
+scorers and tests may use, which readers of the contract simply ignore.
 """
 
 from __future__ import annotations

@@ -1,19 +1,15 @@
 """Footage we did not make: a phone above a small conveyor, three snack packets crossing it, a
-hand placing them, feet below the belt (../shared/data/real/README.md)."""
+hand placing them, feet below the belt (tests/data/real/README.md: source and MIT licence)."""
 
 import json
 from pathlib import Path
 
-import pytest
-
 from daemon.cli.detect import SingleCamera, run_detect
 from daemon.config import DetectConfig, TrackConfig, parse_roi
 
-VIDEO = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"
-VIDEO = VIDEO / "delta_conveyor_belt.mp4"
+VIDEO = Path(__file__).resolve().parent / "data" / "real" / "delta_conveyor_belt.mp4"
 
 
-@pytest.mark.skipif(not VIDEO.exists(), reason=f"{VIDEO} is not beside this checkout")
 def test_each_packet_is_one_track_and_nothing_off_the_belt_is(tmp_path):
     roi = parse_roi([80, 226, 366, 322], "roi")  # the green belt, by eye from one frame
     detect = DetectConfig(split_touching=False)  # printed packets: many colours, crimped ends

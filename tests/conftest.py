@@ -1,12 +1,30 @@
-"""Shared fixtures: one simulated minute of the paper set-up, rendered once per test session."""
+"""Shared fixtures: every test is checked for threads and processes it leaves running; one
+simulated minute of the paper set-up is rendered once per test session."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from daemon.sim.scenario import SimOptions, simulate
+from tests.leaks import Snapshot
+
+LEAK_GRACE_S = 3.0  # a thread told to stop may still be finishing its last loop or join
+
+
+@pytest.fixture(autouse=True)
+def no_leaks() -> Iterator[None]:
+    """Fail a test that leaves threads or child processes running. Autouse and function-scoped,
+    so it is set up before and torn down after every other fixture of the test: what those
+    fixtures start and stop is not a leak; what a session or module fixture keeps is not seen."""
+    before = Snapshot.now()
+    yield
+    leaks = before.leaks_since(LEAK_GRACE_S)
+    if leaks:
+        pytest.fail(f"left running {LEAK_GRACE_S:g} s after the test: {'; '.join(leaks)}",
+                    pytrace=False)
 
 
 @pytest.fixture(scope="session")

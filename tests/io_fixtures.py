@@ -1,15 +1,13 @@
 """Shared fixtures and helpers for the field-I/O tests (tests/test_io_*.py).
 
-Imported by those modules, not a conftest: they opt in with
-`from tests.io_fixtures import ...` and `pytestmark = pytest.mark.usefixtures("no_leaks")`.
+Imported by those modules, not a conftest: `from tests.io_fixtures import ...`. (The check for
+leaked threads and processes is in conftest.py and applies to every test.)
 """
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,42 +17,6 @@ import pytest
 
 from firmware_io.config import IoConfig, parse_io_config
 from firmware_io.simdevice import SimIoDevice
-
-
-def _live_children() -> set[int]:
-    """Live (non-zombie) child processes of this process, from /proc."""
-    me = str(os.getpid())
-    kids: set[int] = set()
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[1] == me and fields[0] != "Z":
-            kids.add(int(entry))
-    return kids
-
-
-@pytest.fixture
-def no_leaks() -> Iterator[None]:
-    """Fail a test that leaves threads or child processes running."""
-    threads_before = set(threading.enumerate())
-    kids_before = _live_children()
-    yield
-    deadline = time.monotonic() + 3.0
-    while True:
-        threads = [t for t in threading.enumerate() if t not in threads_before and t.is_alive()]
-        kids = _live_children() - kids_before
-        if not threads and not kids:
-            return
-        if time.monotonic() > deadline:
-            break
-        time.sleep(0.02)
-    pytest.fail(f"test left running: threads {[t.name for t in threads]}, "
-                f"child processes {sorted(kids)}")
 
 
 def need(tool: str) -> str:

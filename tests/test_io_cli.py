@@ -13,10 +13,9 @@ import pytest
 from firmware_io.cli import add_subcommand, main
 from firmware_io.modbus_bus import ModbusTcpBus
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import no_leaks, pulses, sim
+from tests.io_fixtures import pulses, sim
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 REPO = Path(__file__).resolve().parent.parent
 
 

@@ -17,10 +17,9 @@ import pytest
 
 from firmware_io.outputs import open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import no_leaks, pulses, sim, tcp_config, wait_for
+from tests.io_fixtures import pulses, sim, tcp_config, wait_for
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 REPO = Path(__file__).resolve().parent.parent
 
 

@@ -12,10 +12,9 @@ import pytest
 from firmware_io.config import IoConfig, parse_io_config
 from firmware_io.outputs import Outputs, open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import mbpoll_coils, no_leaks, pty_pair, pulses, wait_for
+from tests.io_fixtures import mbpoll_coils, pty_pair, pulses, wait_for
 
-__all__ = ["no_leaks", "pty_pair"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["pty_pair"]
 
 PairFactory = Callable[[str], tuple[str, str]]
 

@@ -14,10 +14,9 @@ import pytest
 from firmware_io.bus import DeviceException, LinkError
 from firmware_io.modbus_bus import ModbusTcpBus
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import no_leaks, sim
+from tests.io_fixtures import sim
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 
 
 def client(dev: SimIoDevice, timeout: float = 0.05) -> ModbusTcpBus:

@@ -16,10 +16,9 @@ from firmware_io.config import IoConfig
 from firmware_io.modbus_bus import ModbusTcpBus
 from firmware_io.outputs import Outputs, open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import mbpoll_coils, no_leaks, pulses, sim, tcp_config, wait_for
+from tests.io_fixtures import mbpoll_coils, pulses, sim, tcp_config, wait_for
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 
 FAST = {"reconnect_min_ms": 10, "reconnect_max_ms": 100, "timeout_ms": 50}
 

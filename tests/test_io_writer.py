@@ -13,10 +13,7 @@ import pytest
 from firmware_io.config import parse_io_config
 from firmware_io.dryrun import DryRunBus
 from firmware_io.outputs import Outputs, ThreadOutputs, open_outputs
-from tests.io_fixtures import no_leaks, pulses, wait_for
-
-__all__ = ["no_leaks"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+from tests.io_fixtures import pulses, wait_for
 
 # Loose: a shared 2-core CI box can be late by several ms; real bounds are in tools/bench_io.py.
 SLACK = 0.025

@@ -1,9 +1,13 @@
 """The command line as a packhouse engineer meets it: exit codes and one-line errors."""
 
+import re
 import subprocess
 import sys
+import tomllib
 
 import pytest
+
+from daemon.cli import DESCRIPTION, main
 
 
 def vegbot(*args, cwd=None):
@@ -24,16 +28,37 @@ def one_line_error(result, code, *needles):
         assert n in lines[0], lines[0]
 
 
-def test_help_teaches_the_commands():
+def test_every_command_the_help_teaches_is_one_that_runs(capsys):
+    # The description's "Start here" block is prose anyone can edit; the command list under it is
+    # what argparse registered. They must agree, and each command must answer its own --help.
     r = vegbot("--help")
-    assert r.returncode == 0
-    for word in ("demo", "simulate", "replay", "score", "detect", "check-config", "io"):
-        assert word in r.stdout
+    assert r.returncode == 0, r.stderr
+    taught = set(re.findall(r"^  vegbot ([a-z-]+)", DESCRIPTION, re.MULTILINE))
+    listing = r.stdout.split("\n  COMMAND\n", 1)[1].split("\n\n", 1)[0]
+    registered = set(re.findall(r"^    ([a-z-]+)", listing, re.MULTILINE))
+    assert taught == registered
+    for command in sorted(registered):
+        assert main([command, "--help"]) == 0
+        assert capsys.readouterr().out.startswith(f"usage: vegbot {command} "), command
+
+
+def test_no_command_prints_the_help_and_is_a_usage_error():
+    r = vegbot()
+    assert r.returncode == 64
+    assert r.stdout.startswith("usage: vegbot ") and "Start here:" in r.stdout
 
 
 def test_check_config_good_and_bad(tmp_path, sim_minute):
     r = vegbot("check-config", str(sim_minute / "scene.toml"))
-    assert r.returncode == 0 and "ok" in r.stdout
+    assert r.returncode == 0, r.stderr
+    # It prints the values it read, so a checker that read nothing could not pass.
+    scene = tomllib.loads((sim_minute / "scene.toml").read_text())
+    belt, cams = scene["belt"], scene["cameras"]
+    assert r.stdout == (
+        f"{sim_minute / 'scene.toml'}: ok (belt {belt['speed_cm_s']:g} cm/s {belt['direction']}, "
+        f"cameras {cams['distance_cm']:g} cm apart at {cams['px_per_cm']:g} px/cm, "
+        f"{cams['fps']:g} fps)\n"
+    )
     bad = tmp_path / "bad.toml"
     bad.write_text((sim_minute / "scene.toml").read_text().replace("fps = 30.0", "fps = 0"))
     one_line_error(vegbot("check-config", str(bad)), 78, "cameras.fps", "greater than 0")
@@ -116,7 +141,9 @@ def test_detect_missing_device():
 
 
 def test_unknown_command_is_a_usage_error():
-    assert vegbot("frobnicate").returncode == 64
+    r = vegbot("frobnicate")
+    assert r.returncode == 64
+    assert "invalid choice: 'frobnicate'" in r.stderr.strip().splitlines()[-1]
 
 
 def test_detect_writes_annotated_video_and_events(tmp_path, sim_minute):

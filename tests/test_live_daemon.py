@@ -27,6 +27,7 @@ from daemon.runtime.sd_notify import Notifier, socket_address
 from daemon.sim.scenario import SimOptions, simulate
 from daemon.sources.paced import PacedFileSource
 from daemon.sources.source import Frame, FrameSource
+from firmware_io.simdevice import SimIoDevice
 from tests.notify_listener import NotifyListener
 
 REPO = Path(__file__).resolve().parents[1]
@@ -90,18 +91,30 @@ def _wait(cond: object, timeout: float) -> bool:
     return False
 
 
+def _with_io(clip: Path, dev: SimIoDevice) -> Path:
+    """The clip's scene with an [io] table naming a real Modbus TCP module (simulated, on
+    loopback). Written beside the clip so that its relative camera sources still resolve."""
+    host, port = dev.tcp_address
+    config = clip / f"scene-io-{port}.toml"
+    io = f'[io]\nbackend = "tcp"\nhost = "{host}"\nport = {port}\nlanes = [0, 1, 2, 3]\n'
+    config.write_text((clip / "scene.toml").read_text() + "\n" + io)
+    return config
+
+
 def test_lifecycle_ready_watchdog_status_stop(clip: Path, tmp_path: Path, listener) -> None:
     name, lst = listener
     events = tmp_path / "events.jsonl"
-    proc = _start(clip / "scene.toml", tmp_path / "state", name, "--events", str(events))
-    try:
-        assert lst.wait_for("READY=1", 20.0), proc.stderr and proc.poll()
-        ready_at = lst.times("READY=1")[0]
-        assert _wait(lambda: _labels_in_status(lst) >= 3, 15.0), lst.values("STATUS")
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=15)
-    finally:
-        proc.kill()
+    with SimIoDevice().start() as module:
+        proc = _start(_with_io(clip, module), tmp_path / "state", name, "--events", str(events))
+        try:
+            assert lst.wait_for("READY=1", 20.0), proc.stderr and proc.poll()
+            ready_at = lst.times("READY=1")[0]
+            assert _wait(lambda: _labels_in_status(lst) >= 3, 15.0), lst.values("STATUS")
+            proc.send_signal(signal.SIGTERM)
+            out, err = proc.communicate(timeout=15)
+        finally:
+            proc.kill()
+        switched = module.edges()
     assert proc.returncode == 0, err
     assert lst.times("STOPPING=1"), lst.messages
 
@@ -126,7 +139,11 @@ def test_lifecycle_ready_watchdog_status_stop(clip: Path, tmp_path: Path, listen
     assert [(r[0], bool(r[1]), r[2], r[3]) for r in rows] == [
         (e["track"], e["removed"], e["frame"], e["posterior_track"]) for e in labels
     ]
-    assert all(r[4] is not None and r[7] is None for r in rows)  # no jet fires in observe mode
+    assert all(r[4] is not None for r in rows)
+    # Observe mode: with a jet module configured and labels being made, no coil was switched,
+    # and no audit row says a jet fired.
+    assert switched == [], switched
+    assert [r[7] for r in rows] == [None] * len(rows)
     # A prediction is recorded with the model that made it, or neither before the first model.
     assert all((r[5] is None) == (r[6] is None) for r in rows)
     assert all(r[5] is None or 0.0 <= r[5] <= 1.0 for r in rows)

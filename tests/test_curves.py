@@ -1,20 +1,19 @@
 """Learning curves: the moving-window numbers by hand, and the PNG they draw."""
 
-import importlib.util
 import json
 import math
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from daemon.cli import main as vegbot
 from daemon.evaluate.curves import moving_curve, write_curve
 from daemon.evaluate.score import ObjectRecord
+from daemon.evaluate.sweep import absolute_source, sweep_config
+from daemon.evaluate.toml_out import dump_toml
 from tests.test_score_table2 import write_clip
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def rec(i, t, removed, p, judged=True):
@@ -83,22 +82,25 @@ def test_empty_runs_still_draw(tmp_path):
     assert cv2.imread(str(out)) is not None
 
 
-def test_cli(tmp_path, capsys):
-    cli = load_tool("curves")
+def test_curves_command(tmp_path, capsys):
     tp, ep, _ = write_clip(tmp_path)
     out = tmp_path / "c.png"
-    argv = ["--truth", str(tp), "--events", str(ep), "--label", "mine", "--events", str(ep)]
-    assert cli.main([*argv, "--out", str(out), "--after-minute", "1", "--window", "30"]) == 0
-    text = capsys.readouterr().out
-    assert "mine" in text and "events" in text and "28.57%" in text
+    argv = ["curves", "--truth", str(tp), "--events", str(ep), "--label", "mine"]
+    argv += ["--events", str(ep), "--out", str(out), "--after-minute", "1", "--window", "30"]
+    assert vegbot(argv) == 0
+    rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines()}
+    assert rows["mine"] == rows["events"] == ["7", "28.57%", "50.00%", "25.00%"]
+    assert rows["wrote"] == [str(out)]
     assert cv2.imread(str(out)).shape == (650, 900, 3)
-    assert (
-        cli.main(["--truth", str(tmp_path / "nope.json"), "--events", str(ep), "--out", str(out)])
-        == 65
-    )
+    missing = ["curves", "--truth", str(tmp_path / "nope.json"), "--events", str(ep)]
+    assert vegbot([*missing, "--out", str(tmp_path / "d.png")]) == 65
+    assert "nope.json: truth file not found" in capsys.readouterr().err
+    assert not (tmp_path / "d.png").exists()
+    assert vegbot([*argv, "--label", "one", "--label", "too many"]) == 78
+    assert capsys.readouterr().err.strip() == "vegbot: --label: 3 names for 2 --events"
 
 
-# ----- tools/sweep.py --------------------------------------------------------------------------
+# ----- vegbot sweep ----------------------------------------------------------------------------
 
 SCENE = """\
 # Written by `vegbot simulate`; nominal settings of the simulated belt.
@@ -137,20 +139,10 @@ pathlib.Path(args[args.index("--events") + 1]).write_text("\\n".join(out) + "\\n
 """
 
 
-def load_tool(name):
-    spec = importlib.util.spec_from_file_location(f"{name}_cli", ROOT / "tools" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_toml_writer_round_trips():
     import datetime as dt
     import tomllib
 
-    sweep = load_tool("sweep")
     data = {
         "top": 1,
         "name with space": 'quote " backslash \\ newline \n tab \t é',
@@ -166,17 +158,16 @@ def test_toml_writer_round_trips():
         "io": {"lanes": [{"coil": 0, "x": {"y": 1}}, {"coil": 1}], "mode": "dry-run"},
         "inline": [{"a": 1}, 2],
     }
-    assert tomllib.loads(sweep.dump_toml(data, "a\ncomment")) == data
+    assert tomllib.loads(dump_toml(data, "a\ncomment")) == data
 
 
 def test_sweep_config_sets_one_learn_key(tmp_path):
     import tomllib
 
-    sweep = load_tool("sweep")
     clip = tmp_path / "clip"
     clip.mkdir()
     scene = tomllib.loads(SCENE)
-    cfg = sweep.sweep_config(scene, clip, "buffer_frames", 25)
+    cfg = sweep_config(scene, clip, "buffer_frames", 25)
     assert cfg["learn"] == {"buffer_frames": 25}
     assert cfg["cameras"]["anterior"]["source"] == str((clip / "anterior.mp4").resolve())
     assert cfg["cameras"]["posterior"]["source"] == "/abs/posterior.mp4"
@@ -185,14 +176,13 @@ def test_sweep_config_sets_one_learn_key(tmp_path):
     }
     assert "learn" not in scene  # the scene itself is untouched
     scene["learn"] = {"buffer_frames": 100, "lr": 1e-4}
-    cfg = sweep.sweep_config(scene, clip, "step_every_frames", 10)
+    cfg = sweep_config(scene, clip, "step_every_frames", 10)
     assert cfg["learn"] == {"buffer_frames": 100, "lr": 1e-4, "step_every_frames": 10}
-    assert sweep.absolute_source("/dev/video0", clip) == "/dev/video0"
-    assert sweep.absolute_source("0", clip) == "0"
+    assert absolute_source("/dev/video0", clip) == "/dev/video0"
+    assert absolute_source("0", clip) == "0"
 
 
 def test_sweep_runs_replays_and_tabulates(tmp_path, capsys):
-    sweep = load_tool("sweep")
     clip, out = tmp_path / "clip", tmp_path / "out"
     clip.mkdir()
     _, template, _ = write_clip(clip)
@@ -200,9 +190,10 @@ def test_sweep_runs_replays_and_tabulates(tmp_path, capsys):
     (clip / "anterior.mp4").write_bytes(b"")
     fake = tmp_path / "fake_vegbot.py"
     fake.write_text(f"TEMPLATE = {str(template)!r}\n" + FAKE_VEGBOT)
-    argv = ["--clip", str(clip), "--out", str(out), "--buffers", "50,400", "--strides", "2,5"]
+    argv = ["sweep", "--clip", str(clip), "--out", str(out), "--buffers", "50,400"]
+    argv += ["--strides", "2,5"]
     argv += ["--after-minute", "1", "--vegbot", f"{sys.executable} {fake}"]
-    assert sweep.main(argv) == 1  # buffer 400 failed, the rest ran
+    assert vegbot(argv) == 1  # buffer 400 failed, the rest ran
     text = capsys.readouterr().out
     rows = {line.split()[0]: line.split()[1:] for line in text.splitlines() if line[:2] == "  "}
     assert rows["50"][:4] == ["7", "28.57%", "50.00%", "25.00%"]
@@ -226,12 +217,17 @@ def test_sweep_runs_replays_and_tabulates(tmp_path, capsys):
     assert "out of memory" in summary["buffer"]["runs"][1]["error"]
     # Again with --reuse and a vegbot that always fails: only the failed run is tried again.
     argv[argv.index("--vegbot") + 1] = "false"
-    assert sweep.main([*argv, "--reuse"]) == 1
+    assert vegbot([*argv, "--reuse"]) == 1
     text = capsys.readouterr().out
     assert text.count("reusing") == 3 and "buffer_400: replay exited 1" in text
 
 
 def test_sweep_needs_a_clip(tmp_path, capsys):
-    sweep = load_tool("sweep")
-    assert sweep.main(["--clip", str(tmp_path), "--out", str(tmp_path / "o")]) != 0
-    assert "scene.toml" in capsys.readouterr().err
+    assert vegbot(["sweep", "--clip", str(tmp_path), "--out", str(tmp_path / "o")]) == 78
+    err = capsys.readouterr().err.strip()
+    assert err == f"vegbot: {tmp_path / 'scene.toml'}: no scene config in the clip folder"
+    assert not (tmp_path / "o").exists()
+    (tmp_path / "scene.toml").write_text(SCENE)
+    assert vegbot(["sweep", "--clip", str(tmp_path), "--out", str(tmp_path / "o")]) == 65
+    err = capsys.readouterr().err.strip()
+    assert err == f"vegbot: {tmp_path / 'truth.json'}: no ground truth in the clip folder"

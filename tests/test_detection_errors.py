@@ -1,9 +1,14 @@
+"""`vegbot errors`: Table I's misses and false detections sorted into kinds."""
+
 import json
 import subprocess
 import sys
-from pathlib import Path
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "detection_errors.py"
+
+def vegbot_errors(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "daemon", "errors", *args], capture_output=True, text=True
+    )
 
 
 def det(frame, cx, cy, track, camera="anterior"):
@@ -62,12 +67,9 @@ def test_errors_are_sorted_into_kinds(tmp_path):
         det(1, 500.0, 300.0, 4),
     ]
     events.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    out = subprocess.run(
-        [sys.executable, str(TOOL), "--truth", str(truth), "--events", str(events)],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
+    r = vegbot_errors("--truth", str(truth), "--events", str(events))
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
     assert "anterior: 3 objects, 1 missed, 2 false: 40.00%" in out
     assert "1  missed merged      in view, in a group" in out
     assert "1  false  split       in view, alone" in out
@@ -76,10 +78,12 @@ def test_errors_are_sorted_into_kinds(tmp_path):
 
 
 def test_bad_size_is_one_line(tmp_path):
-    r = subprocess.run(
-        [sys.executable, str(TOOL), "--truth", "t.json", "--events", "e.jsonl", "--size", "big"],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 2
-    assert r.stderr.strip() == "--size 'big': expected WxH, e.g. 640x480"
+    r = vegbot_errors("--truth", "t.json", "--events", "e.jsonl", "--size", "big")
+    assert r.returncode == 78
+    assert r.stderr.strip() == "vegbot: --size 'big': expected WxH, e.g. 640x480"
+
+
+def test_missing_truth_is_one_line(tmp_path):
+    r = vegbot_errors("--truth", str(tmp_path / "t.json"), "--events", "e.jsonl")
+    assert r.returncode == 65
+    assert r.stderr.strip() == f"vegbot: {tmp_path / 't.json'}: truth file not found"

@@ -30,6 +30,11 @@ Start here:
   vegbot detect --source VIDEO --roi x0,y0,x1,y1 --out annotated.mp4
                                                 one camera, for aiming it (commissioning)
   vegbot check-config scene.toml                validate a config without running anything
+  vegbot curves --truth DIR/truth.json --events ev.jsonl --out curve.png
+                                                learning curves (Figs 9-11), runs overlaid
+  vegbot sweep --clip DIR --out SWEEPDIR        buffer-size and stride sweeps (Figs 9, 10)
+  vegbot errors --truth DIR/truth.json --events ev.jsonl
+                                                Table I's errors sorted into kinds
   vegbot run --config vegbot.toml --state-dir DIR
                                                 the live daemon under systemd (observe mode)
   vegbot io status --config vegbot.toml         check the Modbus jet outputs
@@ -57,6 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
     from daemon.cli.run import add_subcommand as add_run
 
     add_run(sub)
+    from daemon.cli.curves import add_subcommand as add_curves
+    from daemon.cli.detection_errors import add_subcommand as add_errors
+    from daemon.cli.sweep import add_subcommand as add_sweep
+
+    add_curves(sub)
+    add_sweep(sub)
+    add_errors(sub)
     return parser
 
 

@@ -1,30 +1,33 @@
-#!/usr/bin/env python3
-"""Learning curves (the paper's Figs 9-11) from replay events: moving error of the predictions
-against the worker over belt time, and the removed class's moving recall; several runs overlaid.
-
-    .venv/bin/python tools/curves.py --truth DIR/truth.json --events ev.jsonl --out curve.png
-    .venv/bin/python tools/curves.py --truth DIR/truth.json \\
-        --events a.jsonl --label "buffer 50" --events b.jsonl --label "buffer 100" --out sweep.png
-
-Prints each run's Table II numbers (objects entering from --after-minute on) beside the plot."""
+"""`vegbot curves`: learning curves (the paper's Figs 9-11) from replay events, several runs
+overlaid, with each run's Table II numbers (daemon/evaluate/curves.py draws them)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from daemon.errors import ConfigError
 
-from daemon.errors import VegbotError  # noqa: E402
-from daemon.evaluate.curves import AGAINST, write_curve  # noqa: E402
-from daemon.evaluate.score import ObjectRecord, object_records, score_selection  # noqa: E402
-from daemon.evaluate.truth import load_truth  # noqa: E402
-from daemon.events import read_events  # noqa: E402
+DESCRIPTION = """\
+Learning curves (the paper's Figs 9-11) from replay events: moving error of the predictions
+against the worker over belt time, and the removed class's moving recall; several runs overlaid.
+
+  vegbot curves --truth DIR/truth.json --events ev.jsonl --out curve.png
+  vegbot curves --truth DIR/truth.json \\
+      --events a.jsonl --label "buffer 50" --events b.jsonl --label "buffer 100" --out sweep.png
+
+Prints each run's Table II numbers (objects entering from --after-minute on) beside the plot."""
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+def add_subcommand(sub: argparse._SubParsersAction) -> None:
+    from daemon.evaluate.score import DEFAULT_THRESHOLD
+
+    p = sub.add_parser(
+        "curves",
+        help="learning curves of one or more replays, overlaid (PNG), with Table II",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--truth", required=True, help="truth.json from the simulator")
     p.add_argument(
         "--events", action="append", required=True, help="events.jsonl of one run (repeatable)"
@@ -40,37 +43,38 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--window-objects", type=int, help="moving window of this many objects instead")
     p.add_argument(
         "--against",
-        choices=AGAINST,
+        choices=("removed", "target"),  # curves.AGAINST, not imported: it pulls in matplotlib
         default="removed",
         help="score against the worker's action (removed) or the task (target)",
     )
     p.add_argument("--accuracy", action="store_true", help="plot accuracy instead of error")
-    p.add_argument("--threshold", type=float, default=0.5, help="removed when p_remove >= this")
+    p.add_argument(
+        "--threshold", type=float, default=DEFAULT_THRESHOLD, help="removed when p_remove >= this"
+    )
     p.add_argument(
         "--after-minute",
         type=float,
         default=10.0,
         help="Table II window start, also marked on the plot (10)",
     )
-    args = p.parse_args(argv)
+    p.set_defaults(func=cmd_curves)
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from daemon.evaluate.curves import write_curve
+    from daemon.evaluate.score import ObjectRecord, object_records, score_selection
+    from daemon.evaluate.truth import load_truth
+    from daemon.events import read_events
+
     if len(args.label) > len(args.events):
-        p.error("more --label than --events")
+        raise ConfigError(f"--label: {len(args.label)} names for {len(args.events)} --events")
     if args.window <= 0 or (args.window_objects is not None and args.window_objects < 1):
-        p.error("the moving window must be positive")
-    return args
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
-    try:
-        truth = load_truth(args.truth)
-        runs: dict[str, list[ObjectRecord]] = {}
-        for n, ev in enumerate(args.events):
-            name = args.label[n] if n < len(args.label) else Path(ev).stem
-            runs[name] = object_records(truth, read_events(ev))
-    except VegbotError as e:
-        print(f"curves: {e}", file=sys.stderr)
-        return e.exit_code
+        raise ConfigError("--window, --window-objects: the moving window must be positive")
+    truth = load_truth(args.truth)
+    runs: dict[str, list[ObjectRecord]] = {}
+    for n, ev in enumerate(args.events):
+        name = args.label[n] if n < len(args.label) else Path(ev).stem
+        runs[name] = object_records(truth, read_events(ev))
     out = write_curve(
         runs,
         args.out,
@@ -93,7 +97,3 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(f"wrote {out}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -22,9 +22,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from daemon.config import LearnConfig, load_config  # noqa: E402
+from daemon.config import LearnConfig, load_config
 
 PAPER = {"input_size": 64, "kernel": 5, "conv1": 32, "conv2": 64, "fc": 384}
 

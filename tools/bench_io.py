@@ -35,12 +35,10 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from firmware_io.config import parse_io_config  # noqa: E402
-from firmware_io.modbus_bus import ModbusRtuBus, ModbusTcpBus  # noqa: E402
-from firmware_io.outputs import open_outputs  # noqa: E402
-from firmware_io.simdevice import SimIoDevice  # noqa: E402
+from firmware_io.config import parse_io_config
+from firmware_io.modbus_bus import ModbusRtuBus, ModbusTcpBus
+from firmware_io.outputs import open_outputs
+from firmware_io.simdevice import SimIoDevice
 
 LANES = 4
 WIDTH_MS = 20.0

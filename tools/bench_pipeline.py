@@ -20,18 +20,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import cv2
 
-import cv2  # noqa: E402
-
-from daemon.config import load_config  # noqa: E402
-from daemon.observe import Observer  # noqa: E402
-from daemon.runtime import pipeline  # noqa: E402
-from daemon.runtime.pipeline import CAMERAS, Pipeline  # noqa: E402
-from daemon.sources.source import Frame, open_source  # noqa: E402
-from daemon.vision import crops  # noqa: E402
-from daemon.vision.detect import Detector  # noqa: E402
-from daemon.vision.track import Tracker  # noqa: E402
+from daemon.config import load_config
+from daemon.observe import Observer
+from daemon.runtime import pipeline
+from daemon.runtime.pipeline import CAMERAS, Pipeline
+from daemon.sources.source import Frame, open_source
+from daemon.vision import crops
+from daemon.vision.detect import Detector
+from daemon.vision.track import Tracker
 
 STAGES = ("detect", "crops", "track", "observe")
 

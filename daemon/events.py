@@ -1,4 +1,5 @@
-"""The event stream (docs/contracts.md, "Replay events"): one JSON object per line, one TypedDict per type.
+"""The event stream (docs/contracts.md, "Replay events"): one JSON object per line, one
+TypedDict per type.
 
 These are the types every stage writes and every reader (score, curves, the audit log) reads;
 extra keys beyond the contract's are ours and scorers may ignore them."""

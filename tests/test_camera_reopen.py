@@ -26,6 +26,7 @@ from daemon.errors import SourceError
 from daemon.events import EventWriter
 from daemon.runtime.audit import AuditLog
 from daemon.runtime.live import LiveDaemon
+from daemon.runtime.pipeline import build_pipeline
 from daemon.runtime.sd_notify import Notifier, socket_address
 from daemon.sim.scenario import SimOptions, simulate
 from daemon.sources.reopen import ReopeningCamera, stable_name
@@ -211,7 +212,8 @@ def test_daemon_rides_out_an_unplugged_posterior_camera(
     caplog.set_level(logging.INFO)
     audit = AuditLog(tmp_path / "audit.db")
     events = EventWriter(tmp_path / "events.jsonl")
-    daemon = LiveDaemon(cfg, sources, audit, events, Notifier({"NOTIFY_SOCKET": notify}))
+    daemon = LiveDaemon(build_pipeline(cfg, None), sources, audit, events,
+                        Notifier({"NOTIFY_SOCKET": notify}))
     stop = threading.Event()
     errors: list[BaseException] = []
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 log = logging.getLogger("vegbot.io.dryrun")
 
@@ -17,7 +17,8 @@ log = logging.getLogger("vegbot.io.dryrun")
 class DryRunBus:
     name = "dry-run"
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self._clock = clock  # the writer's, so the log's times are on the same clock
         self._lock = threading.Lock()
         self._coils: dict[int, bool] = {}
         self._writes: list[tuple[float, int, bool]] = []
@@ -29,7 +30,7 @@ class DryRunBus:
         pass
 
     def write_coil(self, address: int, value: bool) -> None:
-        t = time.monotonic()
+        t = self._clock()
         with self._lock:
             self._coils[address] = value
             self._writes.append((t, address, value))

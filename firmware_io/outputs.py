@@ -13,6 +13,7 @@ import logging
 import math
 import time
 import weakref
+from collections.abc import Callable
 from dataclasses import replace
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -76,6 +77,7 @@ class _Scheduled(Outputs):
 
     config: IoConfig
     device: SimIoDevice | None
+    _now: Callable[[], float] = staticmethod(time.monotonic)  # the writer's clock
 
     @property
     def lane_count(self) -> int:
@@ -94,7 +96,7 @@ class _Scheduled(Outputs):
         width = self.config.pulse_ms if ms is None else float(ms)
         if not (width > 0 and math.isfinite(width)):
             raise ValueError(f"pulse width {ms!r} ms is not a positive number")
-        t = time.monotonic() if at is None else float(at)
+        t = self._now() if at is None else float(at)
         if not math.isfinite(t):
             raise ValueError(f"pulse time {at!r} is not a finite time.monotonic() value")
         if not self._submit(Kind.ON, t, lane, t + width / 1000):
@@ -102,7 +104,7 @@ class _Scheduled(Outputs):
 
     def set(self, lane: int, on: bool) -> None:
         lane = self._lane(lane)
-        if not self._submit(Kind.ON if on else Kind.SET_OFF, time.monotonic(), lane):
+        if not self._submit(Kind.ON if on else Kind.SET_OFF, self._now(), lane):
             log.warning("set lane %d not delivered (closed, or I/O process down)", lane)
 
     def _register_atexit(self) -> None:
@@ -117,11 +119,13 @@ class _Scheduled(Outputs):
 class ThreadOutputs(_Scheduled):
     """The writer thread inside this process (writer = "thread")."""
 
-    def __init__(self, bus: Bus, cfg: IoConfig, device: SimIoDevice | None = None) -> None:
+    def __init__(self, bus: Bus, cfg: IoConfig, device: SimIoDevice | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.config = cfg
         self.bus = bus
         self.device = device  # the simulated module behind backend "sim", else None
-        self._writer = Writer(bus, cfg)
+        self._now = clock
+        self._writer = Writer(bus, cfg, clock)
         self._closed = False
         self._writer.start()
         self._register_atexit()
@@ -140,6 +144,11 @@ class ThreadOutputs(_Scheduled):
 
     def wait_idle(self, timeout: float) -> bool:
         return self._writer.wait_idle(timeout)
+
+    @property
+    def writer(self) -> Writer:
+        """The writer itself: a test with a manual clock wakes it and waits for it to settle."""
+        return self._writer
 
     def close(self) -> None:
         if self._closed:

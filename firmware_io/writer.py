@@ -6,8 +6,9 @@ The same thread forces a lane off at its on-time cap or duty cap, writes every c
 start, at stop and after any fault, and reconnects with backoff. Nothing it does raises into
 a caller.
 
-Times are time.monotonic() seconds: `t` is when the module should see the edge; the write goes
-out half a measured round trip earlier.
+Times are seconds on the writer's clock, time.monotonic() unless another is injected (tests
+drive a manual clock, so their timing checks do not depend on how busy the machine is): `t` is
+when the module should see the edge; the write goes out half a measured round trip earlier.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import statistics
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,9 +79,12 @@ _KEEPALIVE_SLACK_S = 0.05
 
 
 class Writer:
-    def __init__(self, bus: Bus, cfg: IoConfig) -> None:
+    def __init__(self, bus: Bus, cfg: IoConfig,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._bus = bus
         self._cfg = cfg
+        self._clock = clock
+        self._woken = False  # the clock was moved (wake()): the queue must be looked at again
         self._cond = threading.Condition()
         self._heap: list[Event] = []
         self._seq = itertools.count()
@@ -149,9 +153,27 @@ class Writer:
 
     def wait_idle(self, timeout: float) -> bool:
         """Wait until nothing is queued (but stale caps) and no write is under way."""
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + timeout  # real time: how long the caller will wait
         with self._cond:
             while not self._idle():
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._thread.is_alive():
+                    return False
+                self._cond.wait(min(left, 0.05))
+            return True
+
+    def wake(self) -> None:
+        """Look at the queue again now: the clock was moved (an injected, manual clock)."""
+        with self._cond:
+            self._woken = True
+            self._cond.notify_all()
+
+    def wait_settled(self, timeout: float) -> bool:
+        """Wait until nothing is due at the clock's present time and no write is under way:
+        with a manual clock, everything up to now has then been written."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._busy or self._woken or self._wake_at() <= self._clock():
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._thread.is_alive():
                     return False
@@ -219,19 +241,13 @@ class Writer:
             while True:
                 if self._stopping:
                     return None
-                now = time.monotonic()
-                wake = math.inf
-                if self._heap:
-                    wake = self._heap[0].t - self._lead
-                if self._recover_at is not None:
-                    wake = min(wake, self._recover_at)
-                if (ka := self._keepalive_at()) is not None:
-                    wake = min(wake, ka)
+                self._woken = False
+                now = self._clock()
+                wake = self._wake_at()
                 if wake <= now:
                     break
-                if self._busy:
-                    self._busy = False
-                    self._cond.notify_all()
+                self._busy = False
+                self._cond.notify_all()  # wait_idle / wait_settled callers
                 self._cond.wait(None if wake == math.inf else wake - now)
             self._busy = True
             due = []
@@ -240,6 +256,17 @@ class Writer:
                 if not ev.cancelled:
                     due.append(ev)
             return due
+
+    def _wake_at(self) -> float:
+        """When the writer next has something to do (call with the lock held)."""
+        wake = math.inf
+        if self._heap:
+            wake = self._heap[0].t - self._lead
+        if self._recover_at is not None:
+            wake = min(wake, self._recover_at)
+        if (ka := self._keepalive_at()) is not None:
+            wake = min(wake, ka)
+        return wake
 
     def _keepalive_at(self) -> float | None:
         ka = self._cfg.keepalive_ms / 1000
@@ -252,7 +279,7 @@ class Writer:
         return at
 
     def _service(self, due: list[Event]) -> None:
-        now = time.monotonic()
+        now = self._clock()
         if self._recover_at is not None and self._recover_at <= now:
             self._guarded(self._recover)
         elif not due and (ka := self._keepalive_at()) is not None and ka <= now:
@@ -265,14 +292,14 @@ class Writer:
             self._bus.read_coils(self._lanes[0].coil, 1)
         except DeviceException as exc:
             # The link works; a module that refuses reads still refuses nothing we write.
-            self._last_io = time.monotonic()
+            self._last_io = self._clock()
             with self._cond:
                 self._stats["exception_replies"] += 1
                 self._last_error = f"keepalive: {exc}"
         except LinkError as exc:
             self._link_down(str(exc), failed_write=False)
         else:
-            self._last_io = time.monotonic()
+            self._last_io = self._clock()
 
     def _guarded(self, fn: Any, *args: Any) -> None:
         try:
@@ -296,7 +323,7 @@ class Writer:
         elif ev.kind is Kind.SET_OFF:
             self._write_off([lane], "set off")
         elif ev.kind is Kind.LIMIT and lane.on and lane.episode == ev.episode:
-            held = (time.monotonic() + self._lead - lane.since) * 1000
+            held = (self._clock() + self._lead - lane.since) * 1000
             with self._cond:
                 self._stats["forced_off"] += 1
             safety_log.warning(
@@ -307,7 +334,7 @@ class Writer:
             self._write_off([lane], "forced off")
 
     def _turn_on(self, lane: _Lane, ev: Event) -> None:
-        edge = max(ev.t, time.monotonic() + self._lead)  # when the module will see it
+        edge = max(ev.t, self._clock() + self._lead)  # when the module will see it
         if edge >= ev.until:
             # The object has passed the jet; firing now would hit whatever follows it.
             with self._cond:
@@ -353,7 +380,7 @@ class Writer:
     def _write_off(self, lanes: Sequence[_Lane], why: str) -> bool:
         ok = self._write(lanes, False)
         if ok:
-            now = time.monotonic() + self._lead
+            now = self._clock() + self._lead
             for lane in lanes:
                 self._mark_off(lane, now)
             if all(ln.on is False for ln in self._lanes):
@@ -390,11 +417,11 @@ class Writer:
         except LinkError as exc:
             self._link_down(str(exc))
             return False
-        self._link.accepted(time.monotonic())
+        self._link.accepted(self._clock())
         return True
 
     def _record_rtt(self, rtt: float) -> None:
-        self._last_io = time.monotonic()
+        self._last_io = self._clock()
         with self._cond:
             self._stats["writes"] += 1
             self._rtts.append(rtt)
@@ -403,7 +430,7 @@ class Writer:
                 self._lead = min(half, _MAX_LEAD_S, self._cfg.timeout_s / 2)
 
     def _refused(self, lanes: Sequence[_Lane], exc: DeviceException) -> None:
-        now = time.monotonic()
+        now = self._clock()
         for lane in lanes:
             lane.on = None  # the write may not have happened: confirm these off later
         retry = self._link.refused(now, str(exc))
@@ -416,7 +443,7 @@ class Writer:
             self._recover_at = retry if self._recover_at is None else min(self._recover_at, retry)
 
     def _link_down(self, error: str, *, failed_write: bool = True) -> None:
-        now = time.monotonic()
+        now = self._clock()
         self._bus.close()
         for lane in self._lanes:
             if lane.on:
@@ -449,7 +476,7 @@ class Writer:
         if doubt and not self._write_off(doubt, "recovery"):
             return
         first = not self._ready.is_set()
-        self._link.link_ok(time.monotonic())
+        self._link.link_ok(self._clock())
         if first:
             log.info("I/O ready on %s: %d lanes written off", self._bus.name, len(doubt),
                      extra={"io_target": self._bus.name, "io_event": "ready"})
@@ -480,7 +507,7 @@ class Writer:
                 self._bus.write_coil(start, False)
             else:
                 self._bus.write_coils(start, values)
-        now = time.monotonic()
+        now = self._clock()
         for lane in self._lanes:
             self._mark_off(lane, now)
         with self._cond:

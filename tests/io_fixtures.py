@@ -132,6 +132,35 @@ def pulses(edges: list[tuple[float, int, bool]], coil: int) -> list[tuple[float,
     return spans
 
 
+class ManualClock:
+    """A monotonic clock that moves only when told to, for the writer's timing tests: each step
+    wakes the writers attached and waits until they have written everything due, so what they
+    wrote and when (on this clock) does not depend on how busy the machine is."""
+
+    def __init__(self, start: float = 1000.0) -> None:
+        self.t = start
+        self._writers: list[Any] = []
+
+    def __call__(self) -> float:
+        return self.t
+
+    def attach(self, writer: Any) -> None:
+        self._writers.append(writer)
+        self.settle()
+
+    def settle(self) -> None:
+        for w in self._writers:
+            w.wake()
+            assert w.wait_settled(5.0), "the writer did not settle"
+
+    def run(self, seconds: float, step: float = 0.001) -> None:
+        """Advance by `seconds` in steps of `step`, letting the writers catch up at each."""
+        end = self.t + seconds
+        while self.t < end:
+            self.t = min(self.t + step, end)
+            self.settle()
+
+
 def wait_for(cond: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

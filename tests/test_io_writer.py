@@ -1,10 +1,13 @@
-"""The writer thread's scheduling and safety rules, on the dry-run bus (no module, exact log)."""
+"""The writer thread's scheduling and safety rules, on the dry-run bus (no module, exact log).
+
+The writer runs on a manual clock (tests/io_fixtures.py ManualClock) that moves in 1 ms steps,
+waiting at each for the writer to write what is due: the times checked here are on that clock,
+so they hold to the step on a loaded machine. Real latencies are measured in tools/bench_io.py."""
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -13,29 +16,34 @@ import pytest
 from firmware_io.config import parse_io_config
 from firmware_io.dryrun import DryRunBus
 from firmware_io.outputs import Outputs, ThreadOutputs, open_outputs
-from tests.io_fixtures import no_leaks, pulses, wait_for
+from tests.io_fixtures import ManualClock, no_leaks, pulses
 
 __all__ = ["no_leaks"]
 pytestmark = pytest.mark.usefixtures("no_leaks")
 
-# Loose: a shared 2-core CI box can be late by several ms; real bounds are in tools/bench_io.py.
-SLACK = 0.025
+STEP = 0.001  # the manual clock's step: an edge is written within one step of its time
+TOL = STEP + 1e-6
 
 
-def make(**io: Any) -> tuple[ThreadOutputs, DryRunBus]:
-    bus = DryRunBus()
-    out = ThreadOutputs(bus, parse_io_config({"backend": "dry-run", **io}))
+def make(**io: Any) -> tuple[ThreadOutputs, DryRunBus, ManualClock]:
+    clock = ManualClock()
+    bus = DryRunBus(clock)
+    out = ThreadOutputs(bus, parse_io_config({"backend": "dry-run", **io}), clock=clock)
     assert out.wait_ready(2)
-    return out, bus
+    clock.attach(out.writer)
+    return out, bus, clock
 
 
 @pytest.fixture
-def dry() -> Iterator[tuple[ThreadOutputs, DryRunBus]]:
-    out, bus = make()
+def dry() -> Iterator[tuple[ThreadOutputs, DryRunBus, ManualClock]]:
+    out, bus, clock = make()
     try:
-        yield out, bus
+        yield out, bus, clock
     finally:
         out.close()
+
+
+Dry = tuple[ThreadOutputs, DryRunBus, ManualClock]
 
 
 def after_start(bus: DryRunBus) -> list[tuple[float, int, bool]]:
@@ -45,49 +53,51 @@ def after_start(bus: DryRunBus) -> list[tuple[float, int, bool]]:
     return w[4:]
 
 
-def test_start_writes_every_lane_off_first(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    _, bus = dry
+def test_start_writes_every_lane_off_first(dry: Dry) -> None:
+    _, bus, _ = dry
     assert sorted(c for _, c, _ in bus.writes()[:4]) == [0, 1, 2, 3]
 
 
-def test_pulse_on_and_off_at_their_times(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    out, bus = dry
-    at = time.monotonic() + 0.05
+def test_pulse_on_and_off_at_their_times(dry: Dry) -> None:
+    out, bus, clock = dry
+    at = clock() + 0.05
     out.pulse(2, ms=40, at=at)
-    assert out.wait_idle(2)
+    clock.run(0.049)
+    assert after_start(bus) == []  # not yet due
+    clock.run(0.1)
     (t_on, t_off), = pulses(after_start(bus), 2)
-    assert abs(t_on - at) < SLACK
-    assert abs((t_off - t_on) - 0.040) < SLACK
+    assert abs(t_on - at) < TOL
+    assert abs((t_off - t_on) - 0.040) < TOL
     h = out.health()
     assert h["pulses"] == 1 and h["failed_writes"] == 0 and h["forced_off"] == 0
 
 
 def test_default_width_is_pulse_ms() -> None:
-    out, bus = make(pulse_ms=60)
+    out, bus, clock = make(pulse_ms=60)
     try:
         out.pulse(0)
-        assert out.wait_idle(2)
+        clock.run(0.1)
         (t_on, t_off), = pulses(after_start(bus), 0)
-        assert abs((t_off - t_on) - 0.060) < SLACK
+        assert abs((t_off - t_on) - 0.060) < TOL
     finally:
         out.close()
 
 
-def test_overlapping_pulses_on_one_lane_merge(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    out, bus = dry
-    t = time.monotonic() + 0.03
+def test_overlapping_pulses_on_one_lane_merge(dry: Dry) -> None:
+    out, bus, clock = dry
+    t = clock() + 0.03
     out.pulse(1, ms=60, at=t)
     out.pulse(1, ms=60, at=t + 0.03)  # starts while the first is on: extends it
-    assert out.wait_idle(2)
+    clock.run(0.2)
     spans = pulses(after_start(bus), 1)
     assert len(spans) == 1
-    assert abs((spans[0][1] - spans[0][0]) - 0.090) < SLACK
+    assert abs((spans[0][1] - spans[0][0]) - 0.090) < TOL
 
 
 def test_off_write_fires_after_the_caller_died(
-    dry: tuple[ThreadOutputs, DryRunBus], monkeypatch: pytest.MonkeyPatch
+    dry: Dry, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    out, bus = dry
+    out, bus, clock = dry
     crashes: list[type[BaseException]] = []
     monkeypatch.setattr(threading, "excepthook", lambda a: crashes.append(a.exc_type))
 
@@ -99,18 +109,23 @@ def test_off_write_fires_after_the_caller_died(
     th.start()
     th.join()
     assert crashes == [RuntimeError] and not th.is_alive()
-    assert [v for _, c, v in after_start(bus) if c == 3] in ([], [True])  # off not yet due
-    assert wait_for(lambda: len(pulses(bus.writes(), 3)) == 1, 2)
+    clock.settle()
+    assert [v for _, c, v in after_start(bus) if c == 3] == [True]  # off not yet due
+    clock.run(0.05)
+    (t_on, t_off), = pulses(bus.writes(), 3)
+    assert abs((t_off - t_on) - 0.050) < TOL
 
 
 def test_long_pulse_forced_off_at_max_on(caplog: pytest.LogCaptureFixture) -> None:
-    out, bus = make(max_on_ms=50, pulse_ms=20)
+    out, bus, clock = make(max_on_ms=50, pulse_ms=20)
     try:
         with caplog.at_level(logging.WARNING, logger="vegbot.io.safety"):
             out.pulse(0, ms=400)
-            assert wait_for(lambda: len(pulses(bus.writes(), 0)) == 1, 2)
+            clock.run(0.049)
+            assert pulses(bus.writes(), 0) == []
+            clock.run(0.5)
         (t_on, t_off), = pulses(after_start(bus), 0)
-        assert abs((t_off - t_on) - 0.050) < SLACK
+        assert abs((t_off - t_on) - 0.050) < TOL
         assert out.health()["forced_off"] == 1
         msgs = [r.getMessage() for r in caplog.records if r.name == "vegbot.io.safety"]
         assert len(msgs) == 1 and "forced off" in msgs[0] and "max_on_ms 50" in msgs[0]
@@ -120,17 +135,18 @@ def test_long_pulse_forced_off_at_max_on(caplog: pytest.LogCaptureFixture) -> No
 
 
 def test_set_on_is_capped_and_set_off_is_immediate() -> None:
-    out, bus = make(max_on_ms=80, pulse_ms=20)
+    out, bus, clock = make(max_on_ms=80, pulse_ms=20)
     try:
         out.set(1, True)
-        assert wait_for(lambda: len(pulses(bus.writes(), 1)) == 1, 2)  # cap ended it
+        clock.run(0.1)
+        assert len(pulses(bus.writes(), 1)) == 1  # the cap ended it
         out.set(2, True)
-        time.sleep(0.02)
+        clock.run(0.02)
         out.set(2, False)
-        assert out.wait_idle(2)
+        clock.settle()
         spans = dict((c, pulses(after_start(bus), c)) for c in (1, 2))
-        assert abs((spans[1][0][1] - spans[1][0][0]) - 0.080) < SLACK
-        assert spans[2][0][1] - spans[2][0][0] < 0.08 - 0.02
+        assert abs((spans[1][0][1] - spans[1][0][0]) - 0.080) < TOL
+        assert abs((spans[2][0][1] - spans[2][0][0]) - 0.020) < TOL
         assert out.health()["forced_off"] == 1
     finally:
         out.close()
@@ -139,18 +155,17 @@ def test_set_on_is_capped_and_set_off_is_immediate() -> None:
 def test_duty_cap_cuts_then_refuses(caplog: pytest.LogCaptureFixture) -> None:
     # Budget 0.25 s per 1 s window; 100 ms pulses every 150 ms: 100, 100, then 50 (cut),
     # then none (refused).
-    out, bus = make(max_duty=0.25, duty_window_s=1.0, max_on_ms=150, pulse_ms=100)
+    out, bus, clock = make(max_duty=0.25, duty_window_s=1.0, max_on_ms=150, pulse_ms=100)
     try:
-        t0 = time.monotonic() + 0.02
+        t0 = clock() + 0.02
         with caplog.at_level(logging.WARNING, logger="vegbot.io.safety"):
             for i in range(4):
                 out.pulse(0, at=t0 + 0.15 * i)
-            assert wait_for(lambda: out.health()["duty_limited"] == 1, 3)
-            assert out.wait_idle(2)
+            clock.run(0.8)
         widths = [off - on for on, off in pulses(after_start(bus), 0)]
         assert len(widths) == 3
-        assert abs(widths[0] - 0.1) < SLACK and abs(widths[1] - 0.1) < SLACK
-        assert abs(widths[2] - 0.05) < SLACK
+        assert abs(widths[0] - 0.1) < TOL and abs(widths[1] - 0.1) < TOL
+        assert abs(widths[2] - 0.05) < 2 * TOL
         h = out.health()
         assert h["forced_off"] == 1 and h["duty_limited"] == 1
         text = " | ".join(r.getMessage() for r in caplog.records)
@@ -159,30 +174,30 @@ def test_duty_cap_cuts_then_refuses(caplog: pytest.LogCaptureFixture) -> None:
         out.close()
 
 
-def test_all_off_cancels_what_is_queued(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    out, bus = dry
+def test_all_off_cancels_what_is_queued(dry: Dry) -> None:
+    out, bus, clock = dry
     out.set(0, True)
-    out.pulse(1, ms=30, at=time.monotonic() + 0.15)
-    assert wait_for(lambda: any(c == 0 and v for _, c, v in bus.writes()), 1)
+    out.pulse(1, ms=30, at=clock() + 0.15)
+    clock.settle()
+    assert any(c == 0 and v for _, c, v in bus.writes())
     out.all_off()
-    assert out.wait_idle(2)
-    time.sleep(0.2)
+    clock.run(0.3)
     later = after_start(bus)
     assert not any(c == 1 and v for _, c, v in later), "the cancelled pulse still fired"
     assert [v for _, c, v in later if c == 0] == [True, False]
     assert all(not on for on in bus.read_coils(0, 4))
 
 
-def test_late_pulse_is_skipped_not_fired(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    out, bus = dry
-    out.pulse(0, ms=30, at=time.monotonic() - 1.0)
-    assert out.wait_idle(2)
+def test_late_pulse_is_skipped_not_fired(dry: Dry) -> None:
+    out, bus, clock = dry
+    out.pulse(0, ms=30, at=clock() - 1.0)
+    clock.settle()
     assert after_start(bus) == []
     assert out.health()["late_skipped"] == 1
 
 
-def test_bad_arguments_raise_in_the_caller(dry: tuple[ThreadOutputs, DryRunBus]) -> None:
-    out, _ = dry
+def test_bad_arguments_raise_in_the_caller(dry: Dry) -> None:
+    out, _, _ = dry
     for bad in (4, -1, True, 1.0):
         with pytest.raises(ValueError, match="does not exist"):
             out.pulse(bad)  # type: ignore[arg-type]
@@ -194,10 +209,11 @@ def test_bad_arguments_raise_in_the_caller(dry: tuple[ThreadOutputs, DryRunBus])
 
 
 def test_close_writes_all_off_and_ignores_later_calls(caplog: pytest.LogCaptureFixture) -> None:
-    out, bus = make(max_on_ms=5000, pulse_ms=20)
+    out, bus, clock = make(max_on_ms=5000, pulse_ms=20)
     out.set(0, True)
     out.set(3, True)
-    assert wait_for(lambda: bus.read_coils(0, 4) == [True, False, False, True], 1)
+    clock.settle()
+    assert bus.read_coils(0, 4) == [True, False, False, True]
     out.close()
     assert bus.read_coils(0, 4) == [False] * 4
     assert out.health()["stop_all_off_confirmed"] == 1

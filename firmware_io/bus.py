@@ -61,5 +61,11 @@ class Bus(Protocol):
     def read_coils(self, address: int, count: int) -> list[bool]:
         """Read consecutive coils."""
 
+    def read_registers(self, address: int, count: int) -> list[int]:
+        """Read consecutive holding registers (the module watchdog's settings)."""
+
+    def write_registers(self, address: int, values: Sequence[int]) -> None:
+        """Write consecutive holding registers in one request."""
+
     def close(self) -> None:
         """Drop the link; the next connect() opens a fresh one."""

@@ -19,6 +19,7 @@ from typing import Any
 
 BACKENDS = ("tcp", "rtu", "dry-run", "sim")
 WRITERS = ("process", "thread")
+WATCHDOGS = ("none", "wago")
 PARITIES = ("N", "E", "O")
 BAUDRATES = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 MAX_COIL = 65535
@@ -57,6 +58,10 @@ class IoConfig:
     # SCHED_FIFO priority for the writer thread, 0 = the normal scheduler. Needs CAP_SYS_NICE
     # (systemd: AmbientCapabilities=CAP_SYS_NICE); without it a warning, and it runs normal.
     realtime_priority: int = 0
+    # The module's own communication watchdog, armed and checked at every connect
+    # (firmware_io/watchdog.py): "wago" (registers 0x1000...), or "none".
+    watchdog: str = "none"
+    watchdog_ms: float = 200.0
     lanes: tuple[int, ...] = DEFAULT_LANES
     lane_names: tuple[str, ...] = ()
 
@@ -169,7 +174,7 @@ _KNOWN = (
     "backend", "writer", "host", "port", "device", "baudrate", "parity", "stopbits", "unit_id",
     "timeout_ms", "pulse_ms", "valve_response_ms", "max_on_ms", "max_duty", "duty_window_s",
     "reconnect_min_ms", "reconnect_max_ms", "keepalive_ms", "realtime_priority",
-    "lanes",
+    "watchdog", "watchdog_ms", "lanes",
 )
 _LANE_KEYS = ("coil", "name")
 
@@ -270,6 +275,8 @@ def parse_io_config(
         keepalive_ms=r.number("keepalive_ms", d.keepalive_ms, 0, 60_000),
         realtime_priority=r.number("realtime_priority", d.realtime_priority, 0, 99,
                                    integer=True),
+        watchdog=r.choice("watchdog", d.watchdog, WATCHDOGS),
+        watchdog_ms=r.number("watchdog_ms", d.watchdog_ms, 100, 25_500),
     )
     lanes, names = _lanes(r, backend)
     r.check_unused(_KNOWN)
@@ -283,10 +290,33 @@ def _check_relations(r: _Reader, cfg: IoConfig) -> None:
             f"{r.key('pulse_ms')}: {_num(cfg.pulse_ms)} is longer than "
             f"{r.key('max_on_ms')} = {_num(cfg.max_on_ms)}; a pulse would always be cut"
         )
+    if cfg.watchdog != "none":
+        _check_watchdog(r, cfg)
     if cfg.reconnect_max_ms < cfg.reconnect_min_ms:
         raise IoConfigError(
             f"{r.key('reconnect_max_ms')}: {_num(cfg.reconnect_max_ms)} is below "
             f"{r.key('reconnect_min_ms')} = {_num(cfg.reconnect_min_ms)}"
+        )
+
+
+def _check_watchdog(r: _Reader, cfg: IoConfig) -> None:
+    """The watchdog bounds a coil's on-time when the host dies mid-pulse to pulse_ms +
+    watchdog_ms, and must never expire on a healthy idle link (two keepalives per period)."""
+    wd = r.key("watchdog_ms")
+    if cfg.backend == "dry-run":
+        raise IoConfigError(f'{r.key("watchdog")}: backend "dry-run" has no module watchdog')
+    if cfg.watchdog_ms % 100:
+        raise IoConfigError(f"{wd}: {_num(cfg.watchdog_ms)} is not a multiple of 100 ms")
+    if cfg.pulse_ms + cfg.watchdog_ms > cfg.max_on_ms:
+        raise IoConfigError(
+            f"{wd}: {_num(cfg.watchdog_ms)} + pulse_ms {_num(cfg.pulse_ms)} is more than "
+            f"max_on_ms {_num(cfg.max_on_ms)}: a host that dies mid-pulse could leave it on longer"
+        )
+    if not 0 < cfg.keepalive_ms <= cfg.watchdog_ms / 2:
+        raise IoConfigError(
+            f"{r.key('keepalive_ms')}: {_num(cfg.keepalive_ms)} must be 1.."
+            f"{_num(cfg.watchdog_ms / 2)} (half of watchdog_ms) so the module's watchdog stays "
+            "fed on an idle belt"
         )
 
 

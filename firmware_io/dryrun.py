@@ -11,6 +11,8 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
+from .bus import DeviceException
+
 log = logging.getLogger("vegbot.io.dryrun")
 
 
@@ -44,6 +46,12 @@ class DryRunBus:
     def read_coils(self, address: int, count: int) -> list[bool]:
         with self._lock:
             return [self._coils.get(address + i, False) for i in range(count)]
+
+    def read_registers(self, address: int, count: int) -> list[int]:
+        raise DeviceException(1, 3, address)  # no module: no registers (no watchdog)
+
+    def write_registers(self, address: int, values: Sequence[int]) -> None:
+        raise DeviceException(1, 16, address)
 
     def writes(self) -> list[tuple[float, int, bool]]:
         """Every write so far as (time.monotonic(), coil, value)."""

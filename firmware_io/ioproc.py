@@ -38,6 +38,9 @@ log = logging.getLogger("vegbot.io")
 
 _STD_ATTRS = set(vars(logging.makeLogRecord({}))) | {"message", "asctime"}
 _HEALTH_WAIT_S = 1.0
+_RESTART_MIN_S = 0.2
+_RESTART_MAX_S = 5.0
+_HEALTHY_S = 60.0  # alive this long: the next restart's backoff starts again from the minimum
 _PARENT_POLL_S = 0.1
 
 
@@ -220,9 +223,10 @@ class IoProcess:
         return h
 
     def _read_loop(self) -> None:
-        backoff = 0.2
+        backoff = _RESTART_MIN_S
         while True:
             proc = self._proc
+            started = time.monotonic()
             assert proc.stdout is not None
             for line in proc.stdout:
                 try:
@@ -238,10 +242,14 @@ class IoProcess:
                     return
                 if proc.stdin is not None:
                     proc.stdin.close()
-            log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s",
-                      proc.pid, rc, backoff, extra={"io_event": "io_process_died"})
+            if time.monotonic() - started >= _HEALTHY_S:
+                backoff = _RESTART_MIN_S  # a crash after a good run is not a crash loop
+            log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s; "
+                      "a coil it left on is the module watchdog's (%s)", proc.pid, rc, backoff,
+                      self._last.get("module_watchdog", "unknown"),
+                      extra={"io_event": "io_process_died"})
             time.sleep(backoff)
-            backoff = min(backoff * 2, 5.0)
+            backoff = min(backoff * 2, _RESTART_MAX_S)
             with self._lock:
                 if self._closing:
                     return

@@ -112,6 +112,23 @@ class _ModbusBus:
         return [bool(b) for b in bits[:count]]
 
 
+    def read_registers(self, address: int, count: int) -> list[int]:
+        rr = self._call(f"read registers {address:#06x}+{count}",
+                        self._client.read_holding_registers, address, count=count)
+        regs = list(rr.registers)
+        if len(regs) < count:
+            self.close()
+            raise LinkError(f"{self.name}: short reply to read registers {address:#06x}")
+        return [int(v) for v in regs[:count]]
+
+    def write_registers(self, address: int, values: Sequence[int]) -> None:
+        rr = self._call(f"write registers {address:#06x}+{len(values)}",
+                        self._client.write_registers, address, list(values))
+        if rr.address != address:
+            self.close()
+            raise LinkError(f"{self.name}: reply to write registers {address:#06x} does not match")
+
+
 class ModbusTcpBus(_ModbusBus):
     def __init__(self, host: str, port: int, unit_id: int, timeout_s: float) -> None:
         super().__init__(unit_id, timeout_s)

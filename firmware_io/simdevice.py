@@ -5,6 +5,11 @@ Linux, so another process's times compare directly): tests and the belt simulato
 what the jets really did. Fault controls make it go silent, answer with exceptions, drop its
 TCP connections, or die and come back.
 
+It has a WAGO-style communication watchdog (holding registers 0x1000 time in 100 ms units,
+0x1001 function-code mask, 0x1006 status, 0x1007 restart; firmware_io/watchdog.py): once armed,
+a request of a masked function feeds it, and when none came for the time it drops every output
+and answers coil writes with exception 4 until it is restarted.
+
 All listeners share one coil table, like a module with an Ethernet and a serial port.
 
     python -m firmware_io.simdevice --tcp 127.0.0.1:1502 [--rtu /dev/pts/7 --baudrate 115200]
@@ -28,6 +33,7 @@ from pymodbus.pdu import ModbusPDU
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
+from . import watchdog as wd
 from .modbus_bus import quiet_pymodbus
 
 log = logging.getLogger("vegbot.io.sim")
@@ -70,6 +76,13 @@ class SimIoDevice:
         self._tcp_bound: tuple[str, int] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
+        self._wd_time = 0  # 100 ms units; 0: off
+        self._wd_mask = 0
+        self._wd_status = wd.STOPPED
+        self._wd_fed = 0.0
+        self._wd_expiries = 0
+        self._coil_regs: list[int] | None = None  # the coil table's registers, to drop them
+        self._wd_task: asyncio.Task[None] | None = None
 
     # ---- life cycle --------------------------------------------------------------------
 
@@ -137,6 +150,12 @@ class SimIoDevice:
         with self._lock:
             return [bool(v) for v in self._state[address:address + count]]
 
+    def watchdog(self) -> dict[str, int]:
+        """The watchdog's registers as set, and how often it expired."""
+        with self._lock:
+            return {"time_ms": 100 * self._wd_time, "mask": self._wd_mask,
+                    "status": self._wd_status, "expiries": self._wd_expiries}
+
     @property
     def requests(self) -> int:
         """Requests received (including ignored and refused ones)."""
@@ -175,7 +194,8 @@ class SimIoDevice:
         def regs() -> list[SimData]:
             return [SimData(0, values=[0] * 16, datatype=DataType.REGISTERS)]
 
-        return SimDevice(id=self._unit, simdata=(bits(self._ncoils), bits(16), regs(), regs()),
+        holding = [*regs(), SimData(wd.WAGO_TIME, values=[0] * 16, datatype=DataType.REGISTERS)]
+        return SimDevice(id=self._unit, simdata=(bits(self._ncoils), bits(16), holding, regs()),
                          action=self._action)
 
     async def _listen(self, fresh: bool) -> None:
@@ -208,7 +228,37 @@ class SimIoDevice:
         for srv in servers:
             srv.context = self._context
         self._servers = servers
+        if self._wd_task is None or self._wd_task.done():
+            self._wd_task = asyncio.get_running_loop().create_task(self._watch())
         log.info("simulated I/O module listening: %s", self.describe())
+
+    async def _watch(self) -> None:
+        """The module's watchdog timer, checked every 2 ms."""
+        while True:
+            await asyncio.sleep(0.002)
+            self._expire_if_starved(time.monotonic())
+
+    def _expire_if_starved(self, now: float) -> None:
+        changed: list[Edge] = []
+        with self._lock:
+            if self._wd_status != wd.RUNNING or not self._wd_time:
+                return
+            if now - self._wd_fed <= self._wd_time * 0.1:
+                return
+            self._wd_status = wd.EXPIRED
+            self._wd_expiries += 1
+            for coil, v in enumerate(self._state):
+                if v:
+                    changed.append((now, coil, False))
+            self._edges.extend(changed)
+            self._state = bytearray(self._ncoils)
+            if self._coil_regs is not None:
+                self._coil_regs[:] = [0] * len(self._coil_regs)
+        log.warning("simulated I/O module: watchdog expired after %d ms unfed; outputs off",
+                    100 * self._wd_time)
+        if self._on_edge is not None:
+            for edge in changed:
+                self._on_edge(*edge)
 
     async def _serve(self, srv: Any, where: str) -> None:
         try:
@@ -253,6 +303,10 @@ class SimIoDevice:
         with self._lock:
             self._requests += 1
             silent = self._silent
+            fc = pdu.function_code
+            if (not silent and self._wd_status == wd.RUNNING and 1 <= fc <= 16
+                    and self._wd_mask >> (fc - 1) & 1):
+                self._wd_fed = time.monotonic()
         # pymodbus drops a request whose traced PDU is None: no answer, no write.
         return cast(ModbusPDU, None) if silent else pdu
 
@@ -263,8 +317,14 @@ class SimIoDevice:
         with self._lock:
             if self._exception is not None:
                 return self._exception
+            if fc in (3, 6, 16):
+                self._registers(_start, address, _registers, values)
+                return None
+            self._coil_regs = _registers
             if values is None or fc not in _WRITE_FCS:
                 return None
+            if self._wd_status == wd.EXPIRED:
+                return ExcCodes.DEVICE_FAILURE  # outputs held off until a restart
             t = time.monotonic()
             for i, v in enumerate(values):
                 coil, on = address + i, bool(v)
@@ -276,6 +336,27 @@ class SimIoDevice:
             for edge in changed:
                 self._on_edge(*edge)
         return None
+
+
+    def _registers(self, start: int, address: int, registers: list[int],
+                   values: list[int] | list[bool] | None) -> None:
+        """The watchdog's holding registers (call with the lock held)."""
+        now = time.monotonic()
+        for i, v in enumerate(values or []):
+            reg = address + i
+            if reg == wd.WAGO_TIME:
+                self._wd_time = int(v)
+            elif reg == wd.WAGO_MASK:
+                self._wd_mask = int(v)
+            elif reg == wd.WAGO_RESTART and int(v) == 1:
+                self._wd_status = wd.STOPPED
+                values[i] = 0  # type: ignore[index,call-overload] # a command, not a setting
+        if values and self._wd_status == wd.STOPPED and self._wd_time and self._wd_mask:
+            self._wd_status, self._wd_fed = wd.RUNNING, now  # writing time and mask arms it
+        if values and not self._wd_time:
+            self._wd_status = wd.STOPPED
+        if start <= wd.WAGO_STATUS < start + len(registers):
+            registers[wd.WAGO_STATUS - start] = self._wd_status
 
 
 async def _cancel_others() -> None:

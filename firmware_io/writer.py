@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from . import watchdog
 from .bus import EXCEPTION_NAMES, Bus, DeviceException, LinkError
 from .config import IoConfig
 from .duty import DutyMeter
@@ -108,6 +109,7 @@ class Writer:
             ("writes", "failed_writes", "exception_replies", "pulses", "late_skipped",
              "duty_limited", "forced_off", "stop_all_off_confirmed"), 0)
         self._last_error: str | None = None
+        self._watchdog = "off" if cfg.watchdog == "none" else "not armed yet"
         self._last_exception: dict[str, Any] | None = None
         self._thread = threading.Thread(target=self._run, name="vegbot-io-writer", daemon=True)
 
@@ -199,6 +201,7 @@ class Writer:
                 "refusing": self._link.refusing,
                 **self._stats,
                 "last_error": self._last_error,
+                "module_watchdog": self._watchdog,
                 "last_exception": dict(self._last_exception) if self._last_exception else None,
                 "round_trip_ms": rtts[len(rtts) // 2] * 1000 if rtts else None,
                 "round_trip_max_ms": rtts[-1] * 1000 if rtts else None,
@@ -472,6 +475,8 @@ class Writer:
                 return
             with self._cond:
                 self._connected = True
+        if self._cfg.watchdog != "none" and not self._arm_watchdog():
+            return
         doubt = [lane for lane in self._lanes if lane.on is None]
         if doubt and not self._write_off(doubt, "recovery"):
             return
@@ -480,6 +485,29 @@ class Writer:
         if first:
             log.info("I/O ready on %s: %d lanes written off", self._bus.name, len(doubt),
                      extra={"io_target": self._bus.name, "io_event": "ready"})
+
+    def _arm_watchdog(self) -> bool:
+        """Arm and check the module's watchdog; False if the link failed meanwhile. A module
+        that refuses is logged at ERROR (its coils then rely on the host alone) and the writer
+        goes on: refusing to work would not make a coil safer."""
+        try:
+            armed = watchdog.arm(self._bus, self._cfg)
+        except LinkError as exc:
+            self._link_down(str(exc), failed_write=False)
+            return False
+        except (DeviceException, watchdog.WatchdogError) as exc:
+            if self._watchdog != f"failed: {exc}":
+                log.error("module watchdog not armed, a dead host could leave a coil on: %s",
+                          exc, extra={"IO_EVENT": "watchdog_failed"})
+            with self._cond:
+                self._watchdog = f"failed: {exc}"
+            return True
+        if self._watchdog != armed:
+            log.info("module watchdog armed on %s: %s", self._bus.name, armed,
+                     extra={"IO_EVENT": "watchdog_armed"})
+        with self._cond:
+            self._watchdog = armed
+        return True
 
     def _shutdown(self) -> None:
         with self._cond:

@@ -113,13 +113,25 @@ class LearnConfig:
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
     export_every_s: float = 10.0  # belt seconds; whichever of the two comes first
-    checkpoint_every_steps: int = 200
+    # Storage budget (docs/service.md): weights and optimiser every this many belt seconds, the
+    # class memories (tens of MB) every memory_every_s; each only if labels came since.
+    checkpoint_every_s: float = 900.0
+    memory_every_s: float = 14400.0
+    min_free_mb: float = 100.0  # below this free, checkpoints are skipped (serving goes on)
     # Replay: a model exported at step s serves predictions from step s + this, the hand-off
     # a live export takes, so replay is deterministic and the trainer may run ahead in parallel.
     handoff_steps: int = 3
     seed: int = 0
     train_threads: int = 1
     infer_threads: int = 1
+
+
+@dataclass(frozen=True)
+class AuditConfig:
+    """Retention of the audit log (STATE/audit.db): the oldest rows go first."""
+
+    keep_days: float = 365.0
+    max_mb: float = 1000.0
 
 
 @dataclass(frozen=True)
@@ -133,6 +145,7 @@ class Config:
     crops: CropConfig = field(default_factory=CropConfig)
     learn: LearnConfig = field(default_factory=LearnConfig)
     io: Any = None  # firmware_io.config.IoConfig when an [io] table is present
+    audit: AuditConfig = field(default_factory=AuditConfig)
 
     def resolve_source(self, source: str) -> str:
         """Relative file paths are relative to the config file, so a scene travels as a folder."""
@@ -174,6 +187,7 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         crops=_crops(root.table("crops")),
         learn=_learn(root.table("learn")),
         io=_io(root),
+        audit=_audit(root.table("audit")),
     )
     root.check_unused()
     return cfg
@@ -323,8 +337,10 @@ def _learn(t: Table) -> LearnConfig:
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,
                                     maxval=1_000_000),
         export_every_s=t.getfloat("export_every_s", d.export_every_s, above=0.0),
-        checkpoint_every_steps=t.getint("checkpoint_every_steps", d.checkpoint_every_steps,
-                                        minval=1, maxval=1_000_000),
+        checkpoint_every_s=t.getfloat("checkpoint_every_s", d.checkpoint_every_s, above=0.0,
+                                      maxval=1e7),
+        memory_every_s=t.getfloat("memory_every_s", d.memory_every_s, above=0.0, maxval=1e7),
+        min_free_mb=t.getfloat("min_free_mb", d.min_free_mb, minval=0.0, maxval=1e7),
         handoff_steps=t.getint("handoff_steps", d.handoff_steps, minval=0, maxval=100_000),
         seed=t.getint("seed", d.seed, minval=0, maxval=2**31 - 1),
         train_threads=t.getint("train_threads", d.train_threads, minval=1, maxval=64),
@@ -332,6 +348,14 @@ def _learn(t: Table) -> LearnConfig:
     )
     if cfg.kernel % 2 == 0:
         raise ConfigError(f"{t.key('kernel')}: {cfg.kernel} must be odd (same-size convolutions)")
+    t.check_unused()
+    return cfg
+
+
+def _audit(t: Table) -> AuditConfig:
+    d = AuditConfig()
+    cfg = AuditConfig(keep_days=t.getfloat("keep_days", d.keep_days, above=0.0, maxval=1e5),
+                      max_mb=t.getfloat("max_mb", d.max_mb, minval=1.0, maxval=1e7))
     t.check_unused()
     return cfg
 

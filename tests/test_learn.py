@@ -12,10 +12,10 @@ import torch
 
 from daemon.config import LearnConfig
 from daemon.learn.memory import TrainingMemory
-from daemon.learn.net import to_nchw
 from daemon.learn.trainer import CheckpointError, Trainer
 from daemon.serve.infer import Predictor
 from daemon.serve.modelstore import ModelStore
+from daemon.serve.preprocess import to_nchw
 
 SIZE = 32
 
@@ -247,19 +247,19 @@ def test_kill_9_during_a_checkpoint_write_leaves_the_previous_one(tmp_path: Path
         assert proc.stdout is not None
         completed = int(proc.stdout.readline())  # one checkpoint is whole on disk
         deadline = time.monotonic() + 60
-        while not list(state.glob(".checkpoint.pt.tmp*")):  # the next one is being written
+        while not list(state.glob(".*.pt.tmp*")):  # the next one is being written
             assert time.monotonic() < deadline and proc.poll() is None
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.kill()
         proc.wait()
-    assert list(state.glob(".checkpoint.pt.tmp*")), "the kill came between writes"
+    assert list(state.glob(".*.pt.tmp*")), "the kill came between writes"
     cfg = replace(small_cfg(), memory_per_class=20000)
     resumed = Trainer(cfg, state)
     assert resumed.load_checkpoint()
     assert resumed.step_count >= completed
     assert len(resumed.memory.classes[0]) + len(resumed.memory.classes[1]) == 3200
-    assert not list(state.glob(".checkpoint.pt.tmp*"))  # the leftover is cleared on start
+    assert not list(state.glob(".*.pt.tmp*"))  # the leftover is cleared on start
 
 
 def test_served_model_is_calibrated_to_the_belts_class_mix(tmp_path: Path) -> None:

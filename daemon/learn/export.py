@@ -10,13 +10,10 @@ import io
 import warnings
 
 import numpy as np
-import onnxruntime as ort
 import torch
 
 from daemon.learn.net import ProduceNet
-
-INPUT = "crops"
-OUTPUT = "logits"
+from daemon.serve.session import INPUT, OUTPUT, session
 
 
 def to_onnx(net: ProduceNet, size: int) -> bytes:
@@ -39,15 +36,6 @@ def to_onnx(net: ProduceNet, size: int) -> bytes:
     finally:
         net.train(was_training)
     return buf.getvalue()
-
-
-def session(model: bytes, threads: int = 1) -> ort.InferenceSession:
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.log_severity_level = 3  # ORT's own warnings would otherwise reach stderr
-    return ort.InferenceSession(model, sess_options=opts, providers=["CPUExecutionProvider"])
 
 
 def parity(net: ProduceNet, model: bytes, probe: np.ndarray) -> float:

@@ -65,23 +65,19 @@ class TrainingMemory:
             return np.empty((0,), np.uint8), np.empty((0,), np.int64)
         return np.stack([c for c, _ in picked]), np.asarray([k for _, k in picked], np.int64)
 
-    def state(self) -> dict[str, object]:
-        """Everything needed to resume, as plain arrays (for a checkpoint)."""
-        return {
-            "recent": [(s.frame, s.removed, s.crops) for s in self.recent],
-            "kept": np.stack(self.classes[0]) if self.classes[0] else None,
-            "removed": np.stack(self.classes[1]) if self.classes[1] else None,
-            "now": self.now,
-            "labels_seen": self.labels_seen,
-        }
+    def class_arrays(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Each class memory as one N x S x S x 3 array (None when empty), for memory.pt."""
+        kept, removed = (np.stack(c) if c else None for c in self.classes)
+        return kept, removed
 
-    def restore(self, state: dict[str, object]) -> None:
-        self.recent = deque(Sample(f, r, c) for f, r, c in state["recent"])  # type: ignore[attr-defined]
-        for i, key in enumerate(("kept", "removed")):
-            self.classes[i].clear()
-            arr = state[key]
+    def restore_classes(self, kept: np.ndarray | None, removed: np.ndarray | None) -> None:
+        for pool, arr in zip(self.classes, (kept, removed), strict=True):
+            pool.clear()
             if arr is not None:
-                self.classes[i].extend(arr)  # type: ignore[arg-type]
-        self.now = int(state["now"])  # type: ignore[call-overload]
-        self.labels_seen = int(state["labels_seen"])  # type: ignore[call-overload]
+                pool.extend(arr)
 
+    def restore_recent(self, recent: list[tuple[int, bool, np.ndarray]], now: int,
+                       labels_seen: int) -> None:
+        self.recent = deque(Sample(f, r, c) for f, r, c in recent)
+        self.now = now
+        self.labels_seen = labels_seen

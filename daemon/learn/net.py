@@ -7,8 +7,6 @@ exports to ONNX as about a hundred If/Pad/AvgPool nodes and doubles the training
 
 from __future__ import annotations
 
-import cv2
-import numpy as np
 import torch
 from torch import nn
 
@@ -54,18 +52,3 @@ class ProduceNet(nn.Module):
 
 def build_net(cfg: LearnConfig) -> ProduceNet:
     return ProduceNet(cfg.input_size, cfg.kernel, cfg.conv1, cfg.conv2, cfg.fc, cfg.global_pool)
-
-
-def prepare(crops: list[np.ndarray] | tuple[np.ndarray, ...], size: int) -> np.ndarray:
-    """Crops (H x W x 3 uint8 BGR) as one uint8 batch N x size x size x 3: the form the learner
-    stores and both torch and ONNX Runtime are fed from, so the two see the same pixels."""
-    out = np.empty((len(crops), size, size, 3), np.uint8)
-    for i, c in enumerate(crops):
-        out[i] = c if c.shape[0] == size else cv2.resize(c, (size, size),
-                                                         interpolation=cv2.INTER_AREA)
-    return out
-
-
-def to_nchw(batch: np.ndarray) -> np.ndarray:
-    """N x H x W x 3 uint8 to N x 3 x H x W float32, the model's input."""
-    return np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)

@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from daemon.config import LearnConfig
-from daemon.learn.net import prepare
 from daemon.learn.process import LearnerProcess
 from daemon.serve.infer import InferenceThread, Prediction, Predictor
 from daemon.serve.modelstore import ModelStore
+from daemon.serve.preprocess import prepare
 from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.learn")
@@ -36,11 +36,12 @@ class LearningStage:
     ) -> None:
         self.cfg = cfg
         self.deterministic = deterministic
+        predictor = Predictor(ModelStore(state_dir / "models"), cfg.infer_threads)
         self.learner = LearnerProcess(
-            cfg, state_dir, fps, resume=resume, deterministic=deterministic
+            cfg, state_dir, fps, resume=resume, deterministic=deterministic,
+            on_model=predictor.offer,
         )
-        self.inference = InferenceThread(Predictor(ModelStore(state_dir / "models"),
-                                                   cfg.infer_threads))
+        self.inference = InferenceThread(predictor)
         self.anterior_frame = 0
         self.predictions = 0
         self._pending: list[tuple[dict[str, Any], Future[Prediction]]] = []

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import copy
 import io
+import json
 import logging
 import math
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -24,13 +26,18 @@ from daemon.config import LearnConfig
 from daemon.errors import DataError
 from daemon.learn.export import parity, to_onnx
 from daemon.learn.memory import TrainingMemory
-from daemon.learn.net import ProduceNet, build_net, to_nchw
+from daemon.learn.net import ProduceNet, build_net
 from daemon.serve.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
+from daemon.serve.preprocess import to_nchw
+from daemon.storage import StorageGuard
 
 log = logging.getLogger("vegbot.learn")
 
 CHECKPOINT = "checkpoint.pt"
-CHECKPOINT_FORMAT = 1
+MEMORY = "memory.pt"
+# 2: numpy parts stored as tensors (loads with weights_only=True), memories in memory.pt.
+CHECKPOINT_FORMAT = 2
+KEEP_SET_ASIDE = 3  # unusable checkpoints kept for a person to look at
 PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
 
 
@@ -71,6 +78,8 @@ class Trainer:
         self.version = 0
         self.state_dir = Path(state_dir)
         self.store = ModelStore(self.state_dir / "models")
+        self.guard = StorageGuard(self.state_dir, cfg.min_free_mb)
+        self.exported: Exported | None = None  # the newest export, until the next one
         # Only one learner runs per state directory, so any temporary file here is a leftover.
         remove_stale_temporaries(self.state_dir)
         remove_stale_temporaries(self.store.root)
@@ -145,9 +154,11 @@ class Trainer:
             net.classifier[-1].bias[1] += self.prior_shift()
         return net
 
-    def export(self, version: int | None = None) -> Manifest:
-        """Publish the current weights as `version` (default: the next one). The schedule in the
-        main process numbers exports, so a failed one leaves a gap rather than a reused number."""
+    def export(self, version: int | None = None, *, persist: bool = True) -> Manifest:
+        """The current weights as model `version` (default: the next one), checked against ONNX
+        Runtime. The schedule in the main process numbers exports, so a failed one leaves a gap
+        rather than a reused number. persist=False keeps it off the disk: the learner process
+        hands it over in memory and writes only the one serving at each checkpoint."""
         t0 = time.perf_counter()
         net = self.exportable()
         model = to_onnx(net, self.cfg.input_size)
@@ -158,28 +169,62 @@ class Trainer:
         if not diff < 1e-3:
             raise ExportError(f"ONNX Runtime differs from torch by {diff:.3g}; not published")
         self.version = self.version + 1 if version is None else version
-        manifest = self.store.publish(self.version, self.step_count, model, diff)
-        log.info(
-            "model %d published at step %d: %d bytes, parity %.2g, %.0f ms",
+        manifest = self.store.describe(self.version, self.step_count, model, diff)
+        self.exported = Exported(manifest, model)
+        if persist:
+            self.persist_model()
+        log.debug(
+            "model %d exported at step %d: %d bytes, parity %.2g, %.0f ms",
             self.version, self.step_count, len(model), diff, 1000 * (time.perf_counter() - t0),
-            extra={"MODEL_VERSION": self.version, "PARITY": f"{diff:.3g}"},
         )
         return manifest
 
+    def persist_model(self) -> bool:
+        """Write the newest export to the model store, unless it is there already."""
+        e = self.exported
+        if e is None or e.persisted:
+            return False
+        self.guard.require(e.manifest.bytes)
+        self.store.publish(e.manifest, e.model)
+        e.persisted = True
+        return True
+
     def set_aside_checkpoint(self) -> Path:
-        """Move an unusable checkpoint out of the way, kept for a person to look at."""
+        """Move an unusable checkpoint out of the way, kept for a person to look at; only the
+        newest few set-aside files are kept."""
         path = self.state_dir / CHECKPOINT
         aside = path.with_name(f"{CHECKPOINT}.bad-{time.strftime('%Y%m%dT%H%M%S')}")
         path.rename(aside)
+        (self.state_dir / MEMORY).unlink(missing_ok=True)  # it belonged to that checkpoint
+        for old in sorted(self.state_dir.glob(f"{CHECKPOINT}.bad-*"))[:-KEEP_SET_ASIDE]:
+            old.unlink(missing_ok=True)
         return aside
 
     def _shape(self) -> tuple[int, ...]:
         c = self.cfg
         return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
 
-    def save_checkpoint(self) -> Path:
-        """Weights, optimiser, counters, random state and training memory, written atomically:
-        a kill -9 mid-write leaves the previous checkpoint whole."""
+    def save_checkpoint(self, memory: bool = True) -> list[Path]:
+        """Weights, optimiser, counters, random state and the iota buffer in checkpoint.pt (a
+        few MB); with `memory`, the class memories too, in memory.pt (tens of MB, so the
+        schedule writes it less often). Also the newest export, so a restart serves it. Each
+        file is written atomically: a kill -9 mid-write leaves the previous one whole. Raises
+        StorageLow (nothing written) when the disk is too full for it, OSError if it fills up
+        while writing (the temporary file is removed)."""
+        ck = self._checkpoint_bytes()
+        mem = self._memory_bytes() if memory else b""
+        self.guard.require(len(ck) + len(mem))
+        written = [self.state_dir / CHECKPOINT]
+        if memory:
+            write_atomic(self.state_dir / MEMORY, mem)
+            written.insert(0, self.state_dir / MEMORY)
+        write_atomic(self.state_dir / CHECKPOINT, ck)
+        self.persist_model()
+        return written
+
+    def _checkpoint_bytes(self) -> bytes:
+        # Only tensors, plain numbers, strings, lists and dicts: torch.load(weights_only=True)
+        # then reads it without running any code from the file.
         buf = io.BytesIO()
         torch.save(
             {
@@ -189,50 +234,106 @@ class Trainer:
                 "optimiser": self.optimiser.state_dict(),
                 "step": self.step_count,
                 "version": self.version,
-                "rng": self.rng.bit_generator.state,
+                "rng": json.dumps(self.rng.bit_generator.state),
                 "torch_rng": torch.get_rng_state(),
-                "memory": self.memory.state(),
-                "probe": self.probe,
+                "recent": [
+                    [s.frame, s.removed, torch.from_numpy(s.crops)] for s in self.memory.recent
+                ],
+                "now": self.memory.now,
+                "labels_seen": self.memory.labels_seen,
+                "probe": None if self.probe is None else torch.from_numpy(self.probe),
                 "label_mix": list(self.label_mix),
                 "batch_mix": list(self.batch_mix),
-                "shape": self._shape(),
+                "shape": list(self._shape()),
             },
             buf,
         )
-        path = self.state_dir / CHECKPOINT
-        write_atomic(path, buf.getvalue())
-        return path
+        return buf.getvalue()
+
+    def _memory_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        kept, removed = self.memory.class_arrays()
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "input_size": self.cfg.input_size,
+                "kept": None if kept is None else torch.from_numpy(kept),
+                "removed": None if removed is None else torch.from_numpy(removed),
+            },
+            buf,
+        )
+        return buf.getvalue()
 
     def load_checkpoint(self) -> bool:
-        """Continue from STATE/checkpoint.pt; False when there is none."""
+        """Continue from STATE/checkpoint.pt (and memory.pt if there is one); False when there
+        is no checkpoint."""
         path = self.state_dir / CHECKPOINT
         if not path.exists():
             return False
-        try:
-            ck = torch.load(path, weights_only=False)
-        except Exception as e:  # torch raises many kinds for a damaged file
-            raise CheckpointError(f"{path}: unreadable checkpoint: {e}") from None
+        ck = _load(path)
         shape = self._shape()
-        if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck["shape"]) != shape:
+        if ck.get("format") != CHECKPOINT_FORMAT or tuple(ck.get("shape", ())) != shape:
             raise CheckpointError(
-                f"{path}: checkpoint is for a net of shape {tuple(ck.get('shape', ()))}, "
+                f"{path}: checkpoint is format {ck.get('format')} for a net of shape "
+                f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool)"
             )
-        self.net.load_state_dict(ck["net"])
-        if self.average is not None:
-            self.average.load_state_dict(ck["average"] or ck["net"])
-        self.optimiser.load_state_dict(ck["optimiser"])
-        self.step_count = int(ck["step"])
-        # Models exported after this checkpoint keep their numbers: versions only go up.
-        current = self.store.current()
-        self.version = max(int(ck["version"]), current.version if current else 0)
-        self.rng.bit_generator.state = ck["rng"]
-        torch.set_rng_state(ck["torch_rng"])
-        self.memory.restore(ck["memory"])
-        self.probe = ck["probe"]
-        self.label_mix.extend(ck["label_mix"])
-        self.batch_mix.extend(ck["batch_mix"])
+        try:
+            self.net.load_state_dict(ck["net"])
+            if self.average is not None:
+                self.average.load_state_dict(ck["average"] or ck["net"])
+            self.optimiser.load_state_dict(ck["optimiser"])
+            self.step_count = int(ck["step"])
+            # Models exported after this checkpoint keep their numbers: versions only go up.
+            current = self.store.current()
+            self.version = max(int(ck["version"]), current.version if current else 0)
+            self.rng.bit_generator.state = json.loads(ck["rng"])
+            torch.set_rng_state(ck["torch_rng"])
+            self.memory.restore_recent(
+                [(int(f), bool(r), c.numpy()) for f, r, c in ck["recent"]],
+                int(ck["now"]), int(ck["labels_seen"]),
+            )
+            self.probe = None if ck["probe"] is None else ck["probe"].numpy()
+            self.label_mix.extend(ck["label_mix"])
+            self.batch_mix.extend(ck["batch_mix"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise CheckpointError(f"{path}: damaged checkpoint: {type(e).__name__}: {e}") from None
+        self._load_memory()
         return True
+
+    def _load_memory(self) -> None:
+        """The class memories are training data, not state: a missing, damaged or mismatched
+        memory.pt is logged and learning goes on with an empty memory."""
+        path = self.state_dir / MEMORY
+        if not path.exists():
+            return
+        try:
+            mem = _load(path)
+            if (mem.get("format"), mem.get("input_size")) != (CHECKPOINT_FORMAT,
+                                                              self.cfg.input_size):
+                raise CheckpointError(f"{path}: memory is for another input size or format")
+            self.memory.restore_classes(
+                *(None if mem[k] is None else mem[k].numpy() for k in ("kept", "removed"))
+            )
+        except (CheckpointError, KeyError, AttributeError) as e:
+            log.warning("%s; the class memories start empty", e)
+
+
+@dataclass
+class Exported:
+    manifest: Manifest
+    model: bytes
+    persisted: bool = False
+
+
+def _load(path: Path) -> dict[str, Any]:
+    try:
+        ck = torch.load(path, weights_only=True)
+    except Exception as e:  # torch raises many kinds for a damaged or unsafe file
+        raise CheckpointError(f"{path}: unreadable checkpoint: {e}") from None
+    if not isinstance(ck, dict):
+        raise CheckpointError(f"{path}: not a vegbot checkpoint")
+    return ck
 
 
 def _logit(p: float) -> float:

@@ -7,6 +7,7 @@ batches can be lost, and on kill -9 only rows still queued (under `BATCH_S`)."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import queue
@@ -16,7 +17,9 @@ import time
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
+from daemon.config import AuditConfig
 from daemon.errors import VegbotError
+from daemon.storage import OnceLog
 
 log = logging.getLogger("vegbot.audit")
 
@@ -77,12 +80,21 @@ _INSERT = (
 
 class AuditLog:
     BATCH_S = 0.5  # how long a row may wait in memory before it is committed
+    RETENTION_EVERY_S = 600.0  # how often rows past the age or size limit are deleted
+    MAX_WAITING = 20_000  # rows kept in memory while the disk is full (≈ 2 MB); oldest go first
 
-    def __init__(self, path: Path, config: str | None = None) -> None:
+    def __init__(self, path: Path, config: str | None = None,
+                 retention: AuditConfig | None = None) -> None:
         self.path = path
         self.written = 0
+        self.deleted = 0  # rows removed by retention
+        self.dropped = 0  # rows lost because the disk stayed full too long
         self.error: str | None = None  # set by the writer thread; the daemon stops on it
+        self.retention = retention or AuditConfig()
         self._q: queue.Queue[AuditRow | None] = queue.Queue()
+        self._config = config
+        self._full = OnceLog(log, "audit_disk_full")
+        self.run: int | None = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(path, check_same_thread=False)
@@ -90,15 +102,15 @@ class AuditLog:
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute("PRAGMA busy_timeout=5000")
             self._migrate()
-            with self._db:
-                cur = self._db.execute(
-                    "INSERT INTO runs (started, config, pid) VALUES (?, ?, ?)",
-                    (time.time(), config, os.getpid()),
-                )
-            assert cur.lastrowid is not None
-            self.run = cur.lastrowid
-        except (OSError, sqlite3.Error) as e:
+            self._start_run()
+        except sqlite3.Error as e:
+            if not _is_full(e):
+                raise VegbotError(f"{path}: cannot open audit log: {e}") from None
+            # A full disk must not keep the unit from starting: rows wait in memory.
+            self._full.bad(f"{path}: disk full, audit rows wait in memory: {e}")
+        except OSError as e:
             raise VegbotError(f"{path}: cannot open audit log: {e}") from None
+        self._next_retention = 0.0
         # Only the writer thread touches the connection from here on.
         self._thread = threading.Thread(target=self._run, name="audit", daemon=True)
         self._thread.start()
@@ -109,7 +121,19 @@ class AuditLog:
             raise sqlite3.DatabaseError(
                 f"schema version {version} is newer than this vegbot ({SCHEMA_VERSION})"
             )
-        self._db.executescript("BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;")
+        if version < SCHEMA_VERSION:
+            self._db.executescript(
+                "BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;"
+            )
+
+    def _start_run(self) -> None:
+        with self._db:
+            cur = self._db.execute(
+                "INSERT INTO runs (started, config, pid) VALUES (?, ?, ?)",
+                (time.time(), self._config, os.getpid()),
+            )
+        assert cur.lastrowid is not None
+        self.run = cur.lastrowid
 
     def record(self, row: AuditRow) -> None:
         self._q.put(row)
@@ -125,9 +149,14 @@ class AuditLog:
         pending: list[AuditRow] = []
         closing = False
         while not closing:
+            self._retain()
             closing = self._gather(pending)
             if pending and self._write(pending):
                 pending = []
+            elif len(pending) > self.MAX_WAITING:
+                lost = len(pending) - self.MAX_WAITING
+                del pending[:lost]
+                self.dropped += lost
         if pending:
             log.error("%s: %d audit rows could not be written", self.path, len(pending))
 
@@ -145,13 +174,76 @@ class AuditLog:
 
     def _write(self, rows: list[AuditRow]) -> bool:
         try:
+            if self.run is None:  # the disk was full at start
+                self._migrate()
+                self._start_run()
             with self._db:
                 self._db.executemany(_INSERT, [(self.run, *astuple(r)) for r in rows])
         except sqlite3.Error as e:
-            # Kept in memory and retried with the next batch; the daemon stops on self.error,
-            # and close() tries once more.
-            self.error = f"{self.path}: cannot write audit log: {e}"
+            # Kept in memory and retried with the next batch. A full disk is waited out (the
+            # rows already committed are safe: SQLite rolls back only this transaction); any
+            # other error stops the daemon, and close() tries once more.
+            if _is_full(e):
+                self._full.bad(f"{self.path}: disk full, {len(rows)} audit rows wait in memory")
+                self._next_retention = 0.0  # deleting old rows may make room
+            else:
+                self.error = f"{self.path}: cannot write audit log: {e}"
             return False
         self.written += len(rows)
         self.error = None
+        self._full.good(f"{self.path}: audit rows written again")
         return True
+
+    def _retain(self) -> None:
+        """Delete rows older than keep_days, then the oldest rows while the live pages take more
+        than max_mb. SQLite reuses the freed pages, so the file stops growing at the cap."""
+        now = time.monotonic()
+        if now < self._next_retention:
+            return
+        self._next_retention = now + self.RETENTION_EVERY_S
+        try:
+            deleted = self._delete_older_than(time.time() - self.retention.keep_days * 86400)
+            limit = self.retention.max_mb * 1e6
+            while (used := self._used_bytes()) > limit:
+                rows = self._db.execute("SELECT count(*) FROM objects").fetchone()[0]
+                if not rows:
+                    break
+                # Down to 95 % of the cap, so this runs once per cap's worth of 5 % growth.
+                n = max(1, int(rows * (used - 0.95 * limit) / used))
+                with self._db:
+                    self._db.execute("DELETE FROM objects WHERE id IN "
+                                     "(SELECT id FROM objects ORDER BY id LIMIT ?)", (n,))
+                deleted += n
+        except sqlite3.Error as e:
+            log.warning("%s: audit retention failed, retried later: %s", self.path, e)
+            return
+        if deleted:
+            self.deleted += deleted
+            log.info("%s: %d audit rows past retention deleted (keep_days %g, max_mb %g)",
+                     self.path, deleted, self.retention.keep_days, self.retention.max_mb)
+
+    def _delete_older_than(self, cutoff: float) -> int:
+        """Rows labelled before `cutoff`, oldest first (ids grow with time), a chunk at a time:
+        the cost is the rows deleted, not the table."""
+        total = 0
+        while True:
+            oldest = self._db.execute(
+                "SELECT id, labelled_at FROM objects ORDER BY id LIMIT 5000").fetchall()
+            old = list(itertools.takewhile(lambda r: r[1] < cutoff, oldest))
+            if not old:
+                return total
+            with self._db:
+                self._db.execute("DELETE FROM objects WHERE id <= ?", (old[-1][0],))
+            total += len(old)
+            if len(old) < len(oldest):
+                return total
+
+    def _used_bytes(self) -> int:
+        page = self._db.execute("PRAGMA page_size").fetchone()[0]
+        count = self._db.execute("PRAGMA page_count").fetchone()[0]
+        free = self._db.execute("PRAGMA freelist_count").fetchone()[0]
+        return int(page * (count - free))
+
+
+def _is_full(e: sqlite3.Error) -> bool:
+    return getattr(e, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL or "disk is full" in str(e)

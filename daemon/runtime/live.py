@@ -39,7 +39,10 @@ STATUS_S = 2.0  # how often STATUS= is refreshed
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
-JOIN_S = 10.0  # longest wait for a thread at shutdown (systemd's stop timeout is longer)
+# systemd/vegbot.service has TimeoutStopSec=20: the threads (the learner's last checkpoint
+# included, daemon/learn/process.py STOP_TIMEOUT_S) get this long together, which leaves a few
+# seconds to commit the audit log's queued rows and close it, last.
+STOP_BUDGET_S = 14.0
 
 
 class AuditError(VegbotError):
@@ -106,6 +109,7 @@ class Processor:
                     continue
                 name, frame = item
                 self._handle(self.pipe.process(name, frame))
+                self._forget_unlabellable()
                 self.stats.per_camera[name] += 1
                 self.stats.frames += 1
         except EndOfStreams:
@@ -128,6 +132,16 @@ class Processor:
                 self._label(e)
             elif e["type"] == "prediction":
                 self.predictions[e["track"]] = e
+
+    def _forget_unlabellable(self) -> None:
+        """Keep summaries and predictions only of tracks the observer may still label. The
+        second track of a stitched object is folded into the first and never labelled under its
+        own id; a prediction that finishes after its label has nowhere to go. Both would
+        otherwise stay in these caches for the life of the daemon (≈ 98 KB per summary)."""
+        waiting = {tr.id for tr in self.pipe.observer.pending}
+        for cache in (self.pipe.summaries, self.predictions):
+            for track in [k for k in cache if k not in waiting]:
+                del cache[track]
 
     def _label(self, e: dict[str, Any]) -> None:
         self.stats.labels += 1
@@ -243,6 +257,11 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+            state = learning.learner.state
+            if state != "running" or st.restarts:
+                line += f"; learner {state}, {st.restarts} restarts"
+                if st.labels_dropped:
+                    line += f", {st.labels_dropped} labels dropped"
         return line
 
     def dropped(self) -> int:
@@ -254,10 +273,13 @@ class LiveDaemon:
         # about half a second) would be pushed out of the full queues and counted as dropped.
         for cap in self.captures.values():
             cap.stop()
+        deadline = time.monotonic() + STOP_BUDGET_S
         self.processor.stop.set()
-        self.processor.thread.join(JOIN_S)
+        self.processor.thread.join(max(0.1, deadline - time.monotonic()))
+        if self.processor.thread.is_alive():
+            log.error("processing thread did not finish its flush in %.0f s", STOP_BUDGET_S)
         for cap in self.captures.values():
-            if not cap.join(JOIN_S):
+            if not cap.join(max(0.1, deadline - time.monotonic())):
                 log.warning("%s: capture thread did not stop", cap.source.name)
         s = self.processor.stats
         queue_drops = ", ".join(f"{c.dropped} {n}" for n, c in self.captures.items())
@@ -283,7 +305,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     daemon: LiveDaemon | None = None
     learning: LearningStage | None = None
     try:
-        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
+        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
@@ -327,9 +349,6 @@ def _close(
     notifier: Notifier | None,
     started: bool,
 ) -> None:
-    if audit is not None:
-        audit.close()
-        log.info("%s: %d objects recorded", audit.path, audit.written)
     if events is not None:
         events.close()
     if notifier is not None:
@@ -337,6 +356,9 @@ def _close(
     if not started:  # otherwise each capture thread has closed its own source
         for src in sources.values():
             src.close()
+    if audit is not None:  # last: every label decided before the stop reaches it
+        audit.close()
+        log.info("%s: %d objects recorded", audit.path, audit.written)
 
 
 class _stop_on_signals:

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daemon.learn.export import INPUT, OUTPUT, session
-from daemon.learn.net import to_nchw
 from daemon.serve.modelstore import Manifest, ModelRefused, ModelStore
+from daemon.serve.preprocess import to_nchw
+from daemon.serve.session import INPUT, OUTPUT, session
 
 log = logging.getLogger("vegbot.infer")
 
@@ -27,16 +27,38 @@ class Prediction:
     model: int  # version; 0 when no model has been published yet (p_remove is then 0)
 
 
+# Models handed over in memory and not yet superseded; replay may still ask for one a few
+# exports old (the hand-off delay), nothing older.
+OFFERED = 8
+
+
 class Predictor:
+    """Serves the newest model: one handed over in memory by the learner (most exports never
+    reach the disk), else the newest in the store (a previous run's)."""
+
     def __init__(self, store: ModelStore, threads: int = 1) -> None:
         self.store = store
         self.threads = threads
         self.version = 0
         self._session = None
         self._refused: set[int] = set()
+        self._lock = threading.Lock()
+        self._offered: dict[int, tuple[Manifest, bytes]] = {}
+
+    def offer(self, manifest: Manifest, model: bytes) -> None:
+        """A model published by the learner; any thread."""
+        with self._lock:
+            self._offered[manifest.version] = (manifest, model)
+            for v in sorted(self._offered)[:-OFFERED]:
+                del self._offered[v]
 
     def refresh(self) -> None:
         """Live: take the newest published model if it is newer than the one serving."""
+        with self._lock:
+            newest = max(self._offered, default=0)
+        if newest > self.version and newest not in self._refused:
+            self._load(*self._offered_model(newest))
+            return
         try:
             m = self.store.current()
         except ModelRefused as e:
@@ -45,18 +67,29 @@ class Predictor:
         if m is not None and m.version > self.version and m.version not in self._refused:
             self._load(m)
 
+    def _offered_model(self, version: int) -> tuple[Manifest, bytes | None]:
+        with self._lock:
+            m, data = self._offered[version]
+        return m, data
+
     def use(self, version: int) -> None:
         """Replay: serve exactly this version (the schedule decided it)."""
         if version == self.version or version in self._refused or version == 0:
             return
+        with self._lock:
+            offered = version in self._offered
         try:
-            self._load(self.store.manifest(version))
+            if offered:
+                self._load(*self._offered_model(version))
+            else:
+                self._load(self.store.manifest(version))
         except ModelRefused as e:
             self._refuse(version, str(e))
 
-    def _load(self, m: Manifest) -> None:
+    def _load(self, m: Manifest, data: bytes | None = None) -> None:
         try:
-            sess = session(self.store.read_model(m), self.threads)
+            model = self.store.read_model(m) if data is None else self.store.check(m, data)
+            sess = session(model, self.threads)
             probe = np.zeros((1, 3) + _input_hw(sess), np.float32)
             out = sess.run([OUTPUT], {INPUT: probe})[0]
             if out.shape != (1, 2):

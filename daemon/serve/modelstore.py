@@ -37,12 +37,18 @@ class Manifest:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
+    """Write beside `path`, fsync, rename over it. On any failure (a full disk) the temporary
+    file is removed and the old `path` is untouched."""
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(dir_fd)
@@ -64,16 +70,18 @@ class ModelStore:
     def model_path(self, version: int) -> Path:
         return self.root / f"model-{version:06d}.onnx"
 
-    def publish(self, version: int, step: int, model: bytes, parity: float) -> Manifest:
-        path = self.model_path(version)
-        manifest = Manifest(
-            version, step, path.name, len(model), hashlib.sha256(model).hexdigest(), parity
-        )
+    @staticmethod
+    def describe(version: int, step: int, model: bytes, parity: float) -> Manifest:
+        return Manifest(version, step, f"model-{version:06d}.onnx", len(model),
+                        hashlib.sha256(model).hexdigest(), parity)
+
+    def publish(self, manifest: Manifest, model: bytes) -> Manifest:
+        path = self.root / manifest.file
         write_atomic(path, model)
         text = json.dumps(asdict(manifest), indent=1).encode()
         write_atomic(path.with_suffix(".json"), text)
         write_atomic(self.root / "current.json", text)
-        self._prune(version)
+        self._prune()
         return manifest
 
     def current(self) -> Manifest | None:
@@ -92,6 +100,11 @@ class ModelStore:
             data = path.read_bytes()
         except OSError as e:
             raise ModelRefused(f"{path}: cannot read model: {e.strerror}") from None
+        return self.check(manifest, data)
+
+    def check(self, manifest: Manifest, data: bytes) -> bytes:
+        """`data` if it is the model `manifest` describes (size and sha256), else ModelRefused."""
+        path = self.root / manifest.file
         if len(data) != manifest.bytes:
             raise ModelRefused(
                 f"{path}: {len(data)} bytes, manifest says {manifest.bytes} (truncated?)"
@@ -111,12 +124,14 @@ class ModelStore:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError) as e:
             raise ModelRefused(f"{path}: unreadable manifest: {e}") from None
 
-    def _prune(self, newest: int) -> None:
+    def _prune(self) -> None:
+        """Keep the newest KEEP models (by version, whatever the gaps between them)."""
+        versions = []
         for p in self.root.glob("model-*.onnx"):
             try:
-                v = int(p.stem.split("-")[1])
+                versions.append((int(p.stem.split("-")[1]), p))
             except (IndexError, ValueError):
                 continue
-            if v <= newest - KEEP:
-                p.unlink(missing_ok=True)
-                p.with_suffix(".json").unlink(missing_ok=True)
+        for _, p in sorted(versions)[:-KEEP]:
+            p.unlink(missing_ok=True)
+            p.with_suffix(".json").unlink(missing_ok=True)

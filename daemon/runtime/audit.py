@@ -11,6 +11,7 @@ import itertools
 import logging
 import os
 import queue
+import shutil
 import sqlite3
 import threading
 import time
@@ -95,19 +96,16 @@ class AuditLog:
         self._config = config
         self._full = OnceLog(log, "audit_disk_full")
         self.run: int | None = None
+        self._db: sqlite3.Connection | None = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(path, check_same_thread=False)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.execute("PRAGMA busy_timeout=5000")
-            self._migrate()
-            self._start_run()
+            self._open()
         except sqlite3.Error as e:
-            if not _is_full(e):
+            if not (_is_full(e) or _no_room(path.parent)):
                 raise VegbotError(f"{path}: cannot open audit log: {e}") from None
             # A full disk must not keep the unit from starting: rows wait in memory.
             self._full.bad(f"{path}: disk full, audit rows wait in memory: {e}")
+            self._drop_connection()
         except OSError as e:
             raise VegbotError(f"{path}: cannot open audit log: {e}") from None
         self._next_retention = 0.0
@@ -115,20 +113,34 @@ class AuditLog:
         self._thread = threading.Thread(target=self._run, name="audit", daemon=True)
         self._thread.start()
 
-    def _migrate(self) -> None:
-        version = self._db.execute("PRAGMA user_version").fetchone()[0]
+    def _open(self) -> None:
+        self._db = db = sqlite3.connect(self.path, check_same_thread=False)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=NORMAL")
+        db.execute("PRAGMA busy_timeout=5000")
+        self._migrate(db)
+        self._start_run(db)
+
+    def _drop_connection(self) -> None:
+        if self._db is not None:
+            self._db.close()
+        self._db = None
+        self.run = None
+
+    def _migrate(self, db: sqlite3.Connection) -> None:
+        version = db.execute("PRAGMA user_version").fetchone()[0]
         if version > SCHEMA_VERSION:
             raise sqlite3.DatabaseError(
                 f"schema version {version} is newer than this vegbot ({SCHEMA_VERSION})"
             )
         if version < SCHEMA_VERSION:
-            self._db.executescript(
+            db.executescript(
                 "BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;"
             )
 
-    def _start_run(self) -> None:
-        with self._db:
-            cur = self._db.execute(
+    def _start_run(self, db: sqlite3.Connection) -> None:
+        with db:
+            cur = db.execute(
                 "INSERT INTO runs (started, config, pid) VALUES (?, ?, ?)",
                 (time.time(), self._config, os.getpid()),
             )
@@ -143,7 +155,8 @@ class AuditLog:
         if self._thread.is_alive():
             self._q.put(None)
             self._thread.join()
-        self._db.close()
+        if self._db is not None:
+            self._db.close()
 
     def _run(self) -> None:
         pending: list[AuditRow] = []
@@ -174,18 +187,20 @@ class AuditLog:
 
     def _write(self, rows: list[AuditRow]) -> bool:
         try:
-            if self.run is None:  # the disk was full at start
-                self._migrate()
-                self._start_run()
+            if self._db is None:  # the disk was full at start
+                self._open()
+            assert self._db is not None
             with self._db:
                 self._db.executemany(_INSERT, [(self.run, *astuple(r)) for r in rows])
         except sqlite3.Error as e:
             # Kept in memory and retried with the next batch. A full disk is waited out (the
             # rows already committed are safe: SQLite rolls back only this transaction); any
             # other error stops the daemon, and close() tries once more.
-            if _is_full(e):
+            if _is_full(e) or _no_room(self.path.parent):
                 self._full.bad(f"{self.path}: disk full, {len(rows)} audit rows wait in memory")
                 self._next_retention = 0.0  # deleting old rows may make room
+                if self.run is None:
+                    self._drop_connection()
             else:
                 self.error = f"{self.path}: cannot write audit log: {e}"
             return False
@@ -198,20 +213,21 @@ class AuditLog:
         """Delete rows older than keep_days, then the oldest rows while the live pages take more
         than max_mb. SQLite reuses the freed pages, so the file stops growing at the cap."""
         now = time.monotonic()
-        if now < self._next_retention:
+        db = self._db
+        if now < self._next_retention or db is None:
             return
         self._next_retention = now + self.RETENTION_EVERY_S
         try:
-            deleted = self._delete_older_than(time.time() - self.retention.keep_days * 86400)
+            deleted = self._delete_older_than(db, time.time() - self.retention.keep_days * 86400)
             limit = self.retention.max_mb * 1e6
-            while (used := self._used_bytes()) > limit:
-                rows = self._db.execute("SELECT count(*) FROM objects").fetchone()[0]
+            while (used := self._used_bytes(db)) > limit:
+                rows = db.execute("SELECT count(*) FROM objects").fetchone()[0]
                 if not rows:
                     break
                 # Down to 95 % of the cap, so this runs once per cap's worth of 5 % growth.
                 n = max(1, int(rows * (used - 0.95 * limit) / used))
-                with self._db:
-                    self._db.execute("DELETE FROM objects WHERE id IN "
+                with db:
+                    db.execute("DELETE FROM objects WHERE id IN "
                                      "(SELECT id FROM objects ORDER BY id LIMIT ?)", (n,))
                 deleted += n
         except sqlite3.Error as e:
@@ -222,27 +238,36 @@ class AuditLog:
             log.info("%s: %d audit rows past retention deleted (keep_days %g, max_mb %g)",
                      self.path, deleted, self.retention.keep_days, self.retention.max_mb)
 
-    def _delete_older_than(self, cutoff: float) -> int:
+    def _delete_older_than(self, db: sqlite3.Connection, cutoff: float) -> int:
         """Rows labelled before `cutoff`, oldest first (ids grow with time), a chunk at a time:
         the cost is the rows deleted, not the table."""
         total = 0
         while True:
-            oldest = self._db.execute(
+            oldest = db.execute(
                 "SELECT id, labelled_at FROM objects ORDER BY id LIMIT 5000").fetchall()
             old = list(itertools.takewhile(lambda r: r[1] < cutoff, oldest))
             if not old:
                 return total
-            with self._db:
-                self._db.execute("DELETE FROM objects WHERE id <= ?", (old[-1][0],))
+            with db:
+                db.execute("DELETE FROM objects WHERE id <= ?", (old[-1][0],))
             total += len(old)
             if len(old) < len(oldest):
                 return total
 
-    def _used_bytes(self) -> int:
-        page = self._db.execute("PRAGMA page_size").fetchone()[0]
-        count = self._db.execute("PRAGMA page_count").fetchone()[0]
-        free = self._db.execute("PRAGMA freelist_count").fetchone()[0]
+    def _used_bytes(self, db: sqlite3.Connection) -> int:
+        page = db.execute("PRAGMA page_size").fetchone()[0]
+        count = db.execute("PRAGMA page_count").fetchone()[0]
+        free = db.execute("PRAGMA freelist_count").fetchone()[0]
         return int(page * (count - free))
+
+
+def _no_room(folder: Path) -> bool:
+    """Opening a WAL database on a full disk fails as an I/O error (its -shm index cannot
+    grow), not as SQLITE_FULL: tell the two apart by the free space."""
+    try:
+        return shutil.disk_usage(folder).free < 65536
+    except OSError:
+        return False
 
 
 def _is_full(e: sqlite3.Error) -> bool:

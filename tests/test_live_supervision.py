@@ -152,3 +152,36 @@ def test_replay_with_learning_never_imports_torch_in_the_main_process(
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "False"
+
+
+def test_labels_held_for_a_dead_learner_are_bounded_oldest_dropped() -> None:
+    from daemon.learn.process import _Mailbox
+
+    box = _Mailbox(max_labels=3)
+    for i in range(5):
+        box.put(("label", i, False, None))
+        box.put(("step", i))
+    assert box.dropped == 2
+    # A new child gets the labels still held, newest three, and none of the old schedule.
+    import multiprocessing as mp
+
+    rx, tx = mp.Pipe(duplex=False)
+    box.attach(tx)
+    got = [rx.recv() for _ in range(3)]
+    box.detach()
+    rx.close()
+    assert [m[:2] for m in got] == [("label", 2), ("label", 3), ("label", 4)]
+
+
+def test_live_caches_keep_only_tracks_the_observer_may_still_label() -> None:
+    from types import SimpleNamespace
+
+    from daemon.runtime.live import Processor
+
+    proc = Processor.__new__(Processor)
+    pending = [SimpleNamespace(id=7), SimpleNamespace(id=9)]
+    proc.pipe = SimpleNamespace(observer=SimpleNamespace(pending=pending),  # type: ignore[assignment]
+                                summaries={7: "a", 8: "stitched into 7", 9: "c"})
+    proc.predictions = {7: {}, 8: {}, 3: {}}  # 3: its prediction came after its label
+    proc._forget_unlabellable()
+    assert set(proc.pipe.summaries) == {7, 9} and set(proc.predictions) == {7}

@@ -41,6 +41,8 @@ _HEALTH_WAIT_S = 1.0
 _RESTART_MIN_S = 0.2
 _RESTART_MAX_S = 5.0
 _HEALTHY_S = 60.0  # alive this long: the next restart's backoff starts again from the minimum
+_HEARTBEAT_S = 2.0
+_SILENT_S = 15.0  # a loaded machine can delay a few answers by a second or more
 _PARENT_POLL_S = 0.1
 
 
@@ -163,6 +165,28 @@ class IoProcess:
         self._reader = threading.Thread(target=self._read_loop, name="vegbot-io-pipe",
                                         daemon=True)
         self._reader.start()
+        self._stop_watch = threading.Event()
+        self._watch = threading.Thread(target=self._watch_loop, name="vegbot-io-heartbeat",
+                                       daemon=True)
+        self._watch.start()
+
+    def _watch_loop(self) -> None:
+        """The heartbeat: a health request every _HEARTBEAT_S. A process that answers none for
+        _SILENT_S (stopped, deadlocked) is killed, and the read loop restarts it, all off."""
+        silent_since: float | None = None
+        while not self._stop_watch.wait(_HEARTBEAT_S):
+            proc = self._proc
+            answered = self.health().get("last_error") != "I/O process not answering"
+            now = time.monotonic()
+            if answered or proc is not self._proc:
+                silent_since = None
+                continue
+            silent_since = silent_since or now
+            if now - silent_since >= _SILENT_S and proc.poll() is None:
+                log.error("I/O process %d has not answered for %.0f s; killing it",
+                          proc.pid, now - silent_since, extra={"io_event": "io_process_hung"})
+                proc.kill()
+                silent_since = None
 
     def _spawn(self) -> subprocess.Popen[bytes]:
         env = dict(os.environ)
@@ -268,6 +292,8 @@ class IoProcess:
             self._final = msg["closed"]
 
     def close(self, timeout: float) -> None:
+        self._stop_watch.set()
+        self._watch.join(_HEALTH_WAIT_S + 1)
         with self._lock:
             self._closing = True
             proc = self._proc

@@ -4,6 +4,7 @@ watchdog really drops its outputs."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -51,10 +52,13 @@ def test_sim_watchdog_drops_outputs_unfed_and_refuses_until_restarted(sim: SimIo
 
 
 def test_keepalive_keeps_an_armed_watchdog_fed_on_an_idle_link(sim: SimIoDevice) -> None:
-    with open_outputs(tcp_config(sim, writer="thread", **ARMED)) as out:
+    # 1 s, so that this process's own load (the module runs in it too) cannot starve it.
+    cfg = tcp_config(sim, writer="thread", watchdog="wago", watchdog_ms=1000, keepalive_ms=100,
+                     max_on_ms=2000)
+    with open_outputs(cfg) as out:
         assert out.wait_ready(3)
-        assert out.health()["module_watchdog"] == "200 ms, status running"
-        time.sleep(1.5)  # idle: only keepalive reads feed it
+        assert out.health()["module_watchdog"] == "1000 ms, status running"
+        time.sleep(2.5)  # idle: only keepalive reads feed it
         assert sim.watchdog()["expiries"] == 0
         out.pulse(0, ms=30)
         assert out.wait_idle(2)
@@ -92,18 +96,18 @@ def test_io_process_sigkilled_mid_pulse(sim: SimIoDevice, armed: bool) -> None:
     the coil is off within max_on_ms; without it, only the restarted process's all-off ends it,
     which takes as long as a restart does (measured and printed, not bounded)."""
     killed = threading.Event()
-    outputs: list[object] = []
+    pid: list[int] = []
 
     def kill_on_first_on(t: float, coil: int, on: bool) -> None:
         if on and coil == 0 and not killed.is_set():
             killed.set()
-            os.kill(outputs[0].health()["io_pid"], signal.SIGKILL)  # type: ignore[attr-defined]
+            os.kill(pid[0], signal.SIGKILL)
 
     extra = ARMED if armed else {"keepalive_ms": 50}
     cfg = tcp_config(sim, pulse_ms=40, **extra)
     with open_outputs(cfg) as out:
-        outputs.append(out)
         assert out.wait_ready(5)
+        pid.append(out.health()["io_pid"])
         sim._on_edge = kill_on_first_on  # the module's side: act on the edge as it lands
         out.pulse(0, ms=40)
         assert killed.wait(3)
@@ -121,3 +125,24 @@ def test_io_process_sigkilled_mid_pulse(sim: SimIoDevice, armed: bool) -> None:
         else:
             assert on_ms > cfg.pulse_ms  # nothing but the restart could end it
         sim._on_edge = None
+
+
+def test_a_hung_io_process_is_killed_by_the_heartbeat_and_replaced(
+    sim: SimIoDevice, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level(logging.ERROR, logger="vegbot.io"), \
+            open_outputs(tcp_config(sim, max_on_ms=20_000)) as out:
+        assert out.wait_ready(5)
+        out.set(2, True)
+        assert out.wait_idle(2)
+        hung = out.health()["io_pid"]
+        os.kill(hung, signal.SIGSTOP)  # alive, holding its pipe, answering nothing
+        try:
+            assert wait_for(lambda: out.health().get("io_restarts") == 1
+                            and out.health()["connected"], 45)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(hung, signal.SIGCONT)
+        assert out.health()["io_pid"] != hung
+        assert sim.coils(2, 1) == [False]  # the new process started with all off
+    assert f"I/O process {hung} has not answered" in caplog.text

@@ -24,6 +24,7 @@ from tests.notify_listener import NotifyListener
 
 REPO = Path(__file__).resolve().parents[1]
 STEP = re.compile(r"learner step (\d+)")
+MODEL = re.compile(r", model (\d+)")
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +76,12 @@ def _wait(cond: object, timeout: float) -> bool:
     return False
 
 
+def _serving(lst: NotifyListener) -> int:
+    """The model serving, as the last STATUS= says (0: none yet)."""
+    models = [int(m.group(1)) for v in lst.values("STATUS") if (m := MODEL.search(v))]
+    return models[-1] if models else 0
+
+
 def _steps(lst: NotifyListener) -> list[int]:
     return [int(m.group(1)) for v in lst.values("STATUS") if (m := STEP.search(v))]
 
@@ -95,8 +102,8 @@ def test_sigkilled_learner_is_restarted_and_resumes_from_its_checkpoint(
         assert lst.wait_for("READY=1", 90.0), proc.poll()
         maps = Path(f"/proc/{proc.pid}/maps").read_text()
         assert "torch" not in maps  # the learner child has it, the main process does not
-        assert _wait(lambda: (state / "checkpoint.pt").exists() and max(_steps(lst), default=0)
-                     >= 20, 60.0), lst.values("STATUS")[-3:]
+        assert _wait(lambda: (state / "checkpoint.pt").exists() and _serving(lst) > 0, 120.0), \
+            lst.values("STATUS")[-3:]
         first = _learner(proc.pid)
         assert first is not None
         os.kill(first, signal.SIGKILL)

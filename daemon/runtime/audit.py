@@ -80,7 +80,12 @@ _INSERT = (
 
 
 class AuditLog:
-    BATCH_S = 0.5  # how long a row may wait in memory before it is committed
+    # How long a row may wait in memory before it is committed. Every commit appends whole
+    # pages to the WAL whatever it holds: at 0.5 s and ~1 row a commit that was ≈ 3.8 KB a row,
+    # ≈ 400 MB a day at one object a second (tools/soak.py); 2 s and 1 KB pages cut it ~8-fold,
+    # for at most 2 s of rows lost to a kill -9.
+    BATCH_S = 2.0
+    PAGE_SIZE = 1024  # set when the file is created; a 112 B row needs no bigger page
     RETENTION_EVERY_S = 600.0  # how often rows past the age or size limit are deleted
     MAX_WAITING = 20_000  # rows kept in memory while the disk is full (≈ 2 MB); oldest go first
 
@@ -115,6 +120,7 @@ class AuditLog:
 
     def _open(self) -> None:
         self._db = db = sqlite3.connect(self.path, check_same_thread=False)
+        db.execute(f"PRAGMA page_size={self.PAGE_SIZE}")  # no effect on an existing file
         db.execute("PRAGMA journal_mode=WAL")
         db.execute("PRAGMA synchronous=NORMAL")
         db.execute("PRAGMA busy_timeout=5000")

@@ -38,6 +38,11 @@ log = logging.getLogger("vegbot.io")
 
 _STD_ATTRS = set(vars(logging.makeLogRecord({}))) | {"message", "asctime"}
 _HEALTH_WAIT_S = 1.0
+_RESTART_MIN_S = 0.2
+_RESTART_MAX_S = 5.0
+_HEALTHY_S = 60.0  # alive this long: the next restart's backoff starts again from the minimum
+_HEARTBEAT_S = 2.0
+_SILENT_S = 15.0  # a loaded machine can delay a few answers by a second or more
 _PARENT_POLL_S = 0.1
 
 
@@ -160,6 +165,28 @@ class IoProcess:
         self._reader = threading.Thread(target=self._read_loop, name="vegbot-io-pipe",
                                         daemon=True)
         self._reader.start()
+        self._stop_watch = threading.Event()
+        self._watch = threading.Thread(target=self._watch_loop, name="vegbot-io-heartbeat",
+                                       daemon=True)
+        self._watch.start()
+
+    def _watch_loop(self) -> None:
+        """The heartbeat: a health request every _HEARTBEAT_S. A process that answers none for
+        _SILENT_S (stopped, deadlocked) is killed, and the read loop restarts it, all off."""
+        silent_since: float | None = None
+        while not self._stop_watch.wait(_HEARTBEAT_S):
+            proc = self._proc
+            answered = self.health().get("last_error") != "I/O process not answering"
+            now = time.monotonic()
+            if answered or proc is not self._proc:
+                silent_since = None
+                continue
+            silent_since = silent_since or now
+            if now - silent_since >= _SILENT_S and proc.poll() is None:
+                log.error("I/O process %d has not answered for %.0f s; killing it",
+                          proc.pid, now - silent_since, extra={"IO_EVENT": "io_process_hung"})
+                proc.kill()
+                silent_since = None
 
     def _spawn(self) -> subprocess.Popen[bytes]:
         env = dict(os.environ)
@@ -220,9 +247,10 @@ class IoProcess:
         return h
 
     def _read_loop(self) -> None:
-        backoff = 0.2
+        backoff = _RESTART_MIN_S
         while True:
             proc = self._proc
+            started = time.monotonic()
             assert proc.stdout is not None
             for line in proc.stdout:
                 try:
@@ -238,10 +266,14 @@ class IoProcess:
                     return
                 if proc.stdin is not None:
                     proc.stdin.close()
-            log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s",
-                      proc.pid, rc, backoff, extra={"IO_EVENT": "io_process_died"})
+            if time.monotonic() - started >= _HEALTHY_S:
+                backoff = _RESTART_MIN_S  # a crash after a good run is not a crash loop
+            log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s; "
+                      "a coil it left on is the module watchdog's (%s)", proc.pid, rc, backoff,
+                      self._last.get("module_watchdog", "unknown"),
+                      extra={"IO_EVENT": "io_process_died"})
             time.sleep(backoff)
-            backoff = min(backoff * 2, 5.0)
+            backoff = min(backoff * 2, _RESTART_MAX_S)
             with self._lock:
                 if self._closing:
                     return
@@ -260,6 +292,8 @@ class IoProcess:
             self._final = msg["closed"]
 
     def close(self, timeout: float) -> None:
+        self._stop_watch.set()
+        self._watch.join(_HEALTH_WAIT_S + 1)
         with self._lock:
             self._closing = True
             proc = self._proc

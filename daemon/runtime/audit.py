@@ -7,16 +7,20 @@ batches can be lost, and on kill -9 only rows still queued (under `BATCH_S`)."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import queue
+import shutil
 import sqlite3
 import threading
 import time
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
+from daemon.config import AuditConfig
 from daemon.errors import VegbotError
+from daemon.storage import OnceLog
 
 log = logging.getLogger("vegbot.audit")
 
@@ -78,40 +82,78 @@ _INSERT = (
 
 
 class AuditLog:
-    BATCH_S = 0.5  # how long a row may wait in memory before it is committed
+    # How long a row may wait in memory before it is committed. Every commit appends whole
+    # pages to the WAL whatever it holds: at 0.5 s and ~1 row a commit that was ≈ 3.8 KB a row,
+    # ≈ 400 MB a day at one object a second (tools/soak.py); 2 s and 1 KB pages cut it ~8-fold,
+    # for at most 2 s of rows lost to a kill -9.
+    BATCH_S = 2.0
+    PAGE_SIZE = 1024  # set when the file is created; a 112 B row needs no bigger page
+    RETENTION_EVERY_S = 600.0  # how often rows past the age or size limit are deleted
+    MAX_WAITING = 20_000  # rows kept in memory while the disk is full (≈ 2 MB); oldest go first
 
-    def __init__(self, path: Path, config: str | None = None) -> None:
+    def __init__(self, path: Path, config: str | None = None,
+                 retention: AuditConfig | None = None) -> None:
         self.path = path
         self.written = 0
+        self.deleted = 0  # rows removed by retention
+        self.dropped = 0  # rows lost because the disk stayed full too long
         self.error: str | None = None  # set by the writer thread; the daemon stops on it
+        self.retention = retention or AuditConfig()
         self._q: queue.Queue[AuditRow | None] = queue.Queue()
+        self._config = config
+        self._full = OnceLog(log, "audit_disk_full")
+        self.run: int | None = None
+        self._db: sqlite3.Connection | None = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(path, check_same_thread=False)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.execute("PRAGMA busy_timeout=5000")
-            self._migrate()
-            with self._db:
-                cur = self._db.execute(
-                    "INSERT INTO runs (started, config, pid) VALUES (?, ?, ?)",
-                    (time.time(), config, os.getpid()),
-                )
-            assert cur.lastrowid is not None
-            self.run = cur.lastrowid
-        except (OSError, sqlite3.Error) as e:
+            self._open()
+        except sqlite3.Error as e:
+            if not (_is_full(e) or _no_room(path.parent)):
+                raise VegbotError(f"{path}: cannot open audit log: {e}") from None
+            # A full disk must not keep the unit from starting: rows wait in memory.
+            self._full.bad(f"{path}: disk full, audit rows wait in memory: {e}")
+            self._drop_connection()
+        except OSError as e:
             raise VegbotError(f"{path}: cannot open audit log: {e}") from None
+        self._next_retention = 0.0
         # Only the writer thread touches the connection from here on.
         self._thread = threading.Thread(target=self._run, name="audit", daemon=True)
         self._thread.start()
 
-    def _migrate(self) -> None:
-        version = self._db.execute("PRAGMA user_version").fetchone()[0]
+    def _open(self) -> None:
+        self._db = db = sqlite3.connect(self.path, check_same_thread=False)
+        db.execute(f"PRAGMA page_size={self.PAGE_SIZE}")  # no effect on an existing file
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=NORMAL")
+        db.execute("PRAGMA busy_timeout=5000")
+        self._migrate(db)
+        self._start_run(db)
+
+    def _drop_connection(self) -> None:
+        if self._db is not None:
+            self._db.close()
+        self._db = None
+        self.run = None
+
+    def _migrate(self, db: sqlite3.Connection) -> None:
+        version = db.execute("PRAGMA user_version").fetchone()[0]
         if version > SCHEMA_VERSION:
             raise sqlite3.DatabaseError(
                 f"schema version {version} is newer than this vegbot ({SCHEMA_VERSION})"
             )
-        self._db.executescript("BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;")
+        if version < SCHEMA_VERSION:
+            db.executescript(
+                "BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;"
+            )
+
+    def _start_run(self, db: sqlite3.Connection) -> None:
+        with db:
+            cur = db.execute(
+                "INSERT INTO runs (started, config, pid) VALUES (?, ?, ?)",
+                (time.time(), self._config, os.getpid()),
+            )
+        assert cur.lastrowid is not None
+        self.run = cur.lastrowid
 
     def record(self, row: AuditRow) -> None:
         self._q.put(row)
@@ -121,15 +163,21 @@ class AuditLog:
         if self._thread.is_alive():
             self._q.put(None)
             self._thread.join()
-        self._db.close()
+        if self._db is not None:
+            self._db.close()
 
     def _run(self) -> None:
         pending: list[AuditRow] = []
         closing = False
         while not closing:
+            self._retain()
             closing = self._gather(pending)
             if pending and self._write(pending):
                 pending = []
+            elif len(pending) > self.MAX_WAITING:
+                lost = len(pending) - self.MAX_WAITING
+                del pending[:lost]
+                self.dropped += lost
         if pending:
             log.error("%s: %d audit rows could not be written", self.path, len(pending))
 
@@ -147,13 +195,88 @@ class AuditLog:
 
     def _write(self, rows: list[AuditRow]) -> bool:
         try:
+            if self._db is None:  # the disk was full at start
+                self._open()
+            assert self._db is not None
             with self._db:
                 self._db.executemany(_INSERT, [(self.run, *astuple(r)) for r in rows])
         except sqlite3.Error as e:
-            # Kept in memory and retried with the next batch; the daemon stops on self.error,
-            # and close() tries once more.
-            self.error = f"{self.path}: cannot write audit log: {e}"
+            # Kept in memory and retried with the next batch. A full disk is waited out (the
+            # rows already committed are safe: SQLite rolls back only this transaction); any
+            # other error stops the daemon, and close() tries once more.
+            if _is_full(e) or _no_room(self.path.parent):
+                self._full.bad(f"{self.path}: disk full, {len(rows)} audit rows wait in memory")
+                self._next_retention = 0.0  # deleting old rows may make room
+                if self.run is None:
+                    self._drop_connection()
+            else:
+                self.error = f"{self.path}: cannot write audit log: {e}"
             return False
         self.written += len(rows)
         self.error = None
+        self._full.good(f"{self.path}: audit rows written again")
         return True
+
+    def _retain(self) -> None:
+        """Delete rows older than keep_days, then the oldest rows while the live pages take more
+        than max_mb. SQLite reuses the freed pages, so the file stops growing at the cap."""
+        now = time.monotonic()
+        db = self._db
+        if now < self._next_retention or db is None:
+            return
+        self._next_retention = now + self.RETENTION_EVERY_S
+        try:
+            deleted = self._delete_older_than(db, time.time() - self.retention.keep_days * 86400)
+            limit = self.retention.max_mb * 1e6
+            while (used := self._used_bytes(db)) > limit:
+                rows = db.execute("SELECT count(*) FROM objects").fetchone()[0]
+                if not rows:
+                    break
+                # Down to 95 % of the cap, so this runs once per cap's worth of 5 % growth.
+                n = max(1, int(rows * (used - 0.95 * limit) / used))
+                with db:
+                    db.execute("DELETE FROM objects WHERE id IN "
+                                     "(SELECT id FROM objects ORDER BY id LIMIT ?)", (n,))
+                deleted += n
+        except sqlite3.Error as e:
+            log.warning("%s: audit retention failed, retried later: %s", self.path, e)
+            return
+        if deleted:
+            self.deleted += deleted
+            log.info("%s: %d audit rows past retention deleted (keep_days %g, max_mb %g)",
+                     self.path, deleted, self.retention.keep_days, self.retention.max_mb)
+
+    def _delete_older_than(self, db: sqlite3.Connection, cutoff: float) -> int:
+        """Rows labelled before `cutoff`, oldest first (ids grow with time), a chunk at a time:
+        the cost is the rows deleted, not the table."""
+        total = 0
+        while True:
+            oldest = db.execute(
+                "SELECT id, labelled_at FROM objects ORDER BY id LIMIT 5000").fetchall()
+            old = list(itertools.takewhile(lambda r: r[1] < cutoff, oldest))
+            if not old:
+                return total
+            with db:
+                db.execute("DELETE FROM objects WHERE id <= ?", (old[-1][0],))
+            total += len(old)
+            if len(old) < len(oldest):
+                return total
+
+    def _used_bytes(self, db: sqlite3.Connection) -> int:
+        page = db.execute("PRAGMA page_size").fetchone()[0]
+        count = db.execute("PRAGMA page_count").fetchone()[0]
+        free = db.execute("PRAGMA freelist_count").fetchone()[0]
+        return int(page * (count - free))
+
+
+def _no_room(folder: Path) -> bool:
+    """Opening a WAL database on a full disk fails as an I/O error (its -shm index cannot
+    grow), not as SQLITE_FULL: tell the two apart by the free space."""
+    try:
+        return shutil.disk_usage(folder).free < 65536
+    except OSError:
+        return False
+
+
+def _is_full(e: sqlite3.Error) -> bool:
+    return getattr(e, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL or "disk is full" in str(e)

@@ -38,7 +38,10 @@ STATUS_S = 2.0  # how often STATUS= is refreshed
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
-JOIN_S = 10.0  # longest wait for a thread at shutdown (systemd's stop timeout is longer)
+# systemd/vegbot.service has TimeoutStopSec=20: the threads (the learner's last checkpoint
+# included, daemon/learn/process.py STOP_TIMEOUT_S) get this long together, which leaves a few
+# seconds to commit the audit log's queued rows and close it, last.
+STOP_BUDGET_S = 14.0
 
 
 class AuditError(VegbotError):
@@ -223,6 +226,11 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+            state = learning.learner.state
+            if state != "running" or st.restarts:
+                line += f"; learner {state}, {st.restarts} restarts"
+                if st.labels_dropped:
+                    line += f", {st.labels_dropped} labels dropped"
         gone = outages_text(self.captures)
         return f"{line}; {gone}" if gone else line
 
@@ -235,10 +243,13 @@ class LiveDaemon:
         # about half a second) would be pushed out of the full queues and counted as dropped.
         for cap in self.captures.values():
             cap.stop()
+        deadline = time.monotonic() + STOP_BUDGET_S
         self.processor.stop.set()
-        self.processor.thread.join(JOIN_S)
+        self.processor.thread.join(max(0.1, deadline - time.monotonic()))
+        if self.processor.thread.is_alive():
+            log.error("processing thread did not finish its flush in %.0f s", STOP_BUDGET_S)
         for cap in self.captures.values():
-            if not cap.join(JOIN_S):
+            if not cap.join(max(0.1, deadline - time.monotonic())):
                 log.warning("%s: capture thread did not stop", cap.source.name)
         s = self.processor.stats
         queue_drops = ", ".join(f"{c.dropped} {n}" for n, c in self.captures.items())
@@ -263,7 +274,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
     try:
-        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
+        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
@@ -306,9 +317,6 @@ def _close(
     notifier: Notifier | None,
     started: bool,
 ) -> None:
-    if audit is not None:
-        audit.close()
-        log.info("%s: %d objects recorded", audit.path, audit.written)
     if events is not None:
         events.close()
     if notifier is not None:
@@ -316,6 +324,9 @@ def _close(
     if not started:  # otherwise each capture thread has closed its own source
         for src in sources.values():
             src.close()
+    if audit is not None:  # last: every label decided before the stop reaches it
+        audit.close()
+        log.info("%s: %d objects recorded", audit.path, audit.written)
 
 
 class _stop_on_signals:

@@ -126,7 +126,7 @@ def test_long_pulse_forced_off_at_max_on(caplog: pytest.LogCaptureFixture) -> No
         assert out.health()["forced_off"] == 1
         msgs = [r.getMessage() for r in caplog.records if r.name == "vegbot.io.safety"]
         assert len(msgs) == 1 and "forced off" in msgs[0] and "max_on_ms 50" in msgs[0]
-        assert caplog.records[0].__dict__["lane"] == 0
+        assert caplog.records[0].__dict__["LANE"] == 0
     finally:
         out.close()
 

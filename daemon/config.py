@@ -29,6 +29,8 @@ class CameraConfig:
     source: str
     # Polygon in full-resolution pixels; None watches the whole image.
     roi: tuple[Point, ...] | None = None
+    # A recording's capture stamps, one per frame (daemon.sources.stamps); None: index / fps.
+    timestamps: str | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +143,11 @@ class Config:
         p = Path(source)
         return str(p if p.is_absolute() else self.path.parent / p)
 
+    def timestamps_of(self, camera: str) -> str | None:
+        """The camera's timestamps file, resolved like its source; None when it has none."""
+        stamps = getattr(self.cameras, camera).timestamps
+        return None if stamps is None else self.resolve_source(stamps)
+
 
 def load_config(path: str | Path) -> Config:
     p = Path(path)
@@ -205,8 +212,11 @@ def _camera(t: Table, name: str) -> CameraConfig:
     if not source:
         raise ConfigError(f"{t.key('source')}: must not be empty")
     roi = parse_roi(t.raw("roi", None), t.key("roi"))
+    stamps = t.raw("timestamps", None)
+    if stamps is not None and (not isinstance(stamps, str) or not stamps):
+        raise ConfigError(f"{t.key('timestamps')}: {stamps!r} is not a file name")
     t.check_unused()
-    return CameraConfig(name=name, source=source, roi=roi)
+    return CameraConfig(name=name, source=source, roi=roi, timestamps=stamps)
 
 
 def parse_roi(value: Any, key: str) -> tuple[Point, ...] | None:

@@ -231,6 +231,22 @@ def test_dropped_frames_skip_ticks_and_corrupt_frames_look_corrupt(hard):
                 assert frame not in listed or (c is not None and cy < c["valid_rows"])
 
 
+def test_dropped_frames_are_knowable_from_the_timestamps_the_scene_names(plain, hard):
+    from daemon.config import load_config
+    from daemon.sources.source import open_source
+
+    out, truth, opts = hard
+    cfg = load_config(out / "scene.toml")
+    for cam in ("anterior", "posterior"):
+        src = open_source(cfg.resolve_source(f"{cam}.mp4"), opts.fps, cfg.timestamps_of(cam))
+        stamps = [f.t for f in src]
+        src.close()
+        assert stamps == pytest.approx([k / opts.fps for k in truth["frame_ticks"][cam]], abs=1e-6)
+    plain_out = plain[0]
+    assert "timestamps" not in (plain_out / "scene.toml").read_text()
+    assert not list(plain_out.glob("*.timestamps.txt"))
+
+
 def test_touching_mode_writes_groups(hard):
     _, truth, _ = hard
     groups: dict[int, int] = {}

@@ -27,6 +27,41 @@ def test_video_frames_are_stamped_by_index_and_fps(tmp_path):
     assert src.stats.delivered == 20 and src.stats.corrupt == 0
 
 
+def test_a_timestamps_file_gives_each_frame_its_stamp_gaps_included(tmp_path):
+    p = tmp_path / "a.mp4"
+    write_video(p, frames(6))
+    stamps = tmp_path / "a.timestamps.txt"
+    # mkvmerge's v2 format: the camera lost the frames of 66.7 and 133.3 ms.
+    stamps.write_text("# timestamp format v2\n0\n33.333\n100\n166.667\n200\n233.333\n")
+    got = [f.t for f in open_source(str(p), 30.0, str(stamps))]
+    assert got == pytest.approx([0.0, 1 / 30, 3 / 30, 5 / 30, 6 / 30, 7 / 30], abs=1e-6)
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for i, f in enumerate(frames(6)):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), f)
+    assert [f.t for f in ImageFolderSource(str(folder), 30.0, str(stamps))] == pytest.approx(got)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("0\n33\n", "holds 2 timestamps, but .*a.mp4 has more frames"),
+        ("0\n33\n33\n", ":3: '33' does not come after the stamp before it"),
+        ("0\nabc\n", ":2: 'abc' is not a time in milliseconds"),
+        ("# nothing\n", "holds no timestamps"),
+    ],
+)
+def test_bad_timestamps_files_are_named(tmp_path, text, message):
+    p = tmp_path / "a.mp4"
+    write_video(p, frames(4))
+    stamps = tmp_path / "a.timestamps.txt"
+    stamps.write_text(text)
+    with pytest.raises(SourceError, match=message):
+        list(open_source(str(p), 30.0, str(stamps)))
+    with pytest.raises(SourceError, match="nope.txt: timestamps file not found"):
+        open_source(str(p), 30.0, str(tmp_path / "nope.txt"))
+
+
 def test_truncated_video_ends_cleanly(tmp_path):
     p = tmp_path / "a.mp4"
     write_video(p, frames(60))

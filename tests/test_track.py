@@ -1,3 +1,5 @@
+import pytest
+
 from daemon.config import TrackConfig
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.detect import Blob
@@ -86,17 +88,15 @@ def test_missed_frames_within_the_limit_do_not_split_a_track():
     assert len(finished) == 1 and finished[0].hits == 18
 
 
-def test_a_frame_missing_from_a_recording_is_measured_from_the_belt():
+def test_a_gap_in_the_stamps_is_followed_by_belt_travel():
+    # The camera lost frame 8: the next frame's stamp is two periods on, and the objects two belt
+    # steps on. Prediction by travel over the stamped time keeps both tracks whole.
     belt = BeltMotion(37.5)  # 15 px per frame at 12 px/cm
     geom = BeltFrame("+x", PPC, 640, 480)
     tr = Tracker("anterior", TrackConfig(), geom, belt)
-    xs = [100 + 15 * f for f in range(8)]
-    for f, x in enumerate(xs):
+    for f in [*range(8), *range(9, 16)]:
+        x = 100 + 15 * f
         up = tr.update(f, f / 30, [blob(x, 150), blob(x - 60, 330)])
         belt.advance(f / 30, up.speed_samples)
-    # The next written frame shows the objects two belt steps on: one frame was lost.
-    nxt = [blob(xs[-1] + 30, 150), blob(xs[-1] - 30, 330)]
-    assert tr.skipped_frames(8 / 30, nxt, 1 / 30) == 1
-    # One belt step on: nothing lost; a jostled object alone proves nothing.
-    assert tr.skipped_frames(8 / 30, [blob(xs[-1] + 15, 150), blob(xs[-1] - 45, 330)], 1 / 30) == 0
-    assert tr.skipped_frames(8 / 30, [blob(xs[-1] + 22, 150), blob(xs[-1] - 45, 330)], 1 / 30) == 0
+    assert len(tr.active) == 2 and all(len(t.obs) == 15 for t in tr.active)
+    assert belt.speed_cm_s == pytest.approx(37.5)

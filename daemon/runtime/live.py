@@ -46,12 +46,12 @@ class AuditError(VegbotError):
     exit_code = EX_IOERR
 
 
-def open_live_source(source: str, fps: float) -> FrameSource:
+def open_live_source(source: str, fps: float, timestamps: str | None = None) -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
     otherwise recorded footage played at its real rate."""
     if source.startswith("/dev/") or source.isdigit():
         return V4L2Source(source, fps)
-    return PacedFileSource(source, fps)
+    return PacedFileSource(source, fps, timestamps)
 
 
 @dataclass
@@ -312,7 +312,7 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     try:
         for name in CAMERAS:
             path = cfg.resolve_source(getattr(cfg.cameras, name).source)
-            sources[name] = open_live_source(path, cfg.cameras.fps)
+            sources[name] = open_live_source(path, cfg.cameras.fps, cfg.timestamps_of(name))
     except BaseException:
         for src in sources.values():
             src.close()

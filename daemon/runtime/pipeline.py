@@ -39,7 +39,6 @@ class Pipeline:
     frames: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     detections: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     track_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
-    skipped: dict[str, int] = field(default_factory=dict)  # frames each camera lost, as measured
     learning: LearningStage | None = None
 
     def __post_init__(self) -> None:
@@ -73,23 +72,23 @@ class Pipeline:
             self.observer.posterior_half_view_cm = geom.half_view_cm()
         return cam
 
-    def clock(self, name: str, frame: Frame) -> float:
-        """The frame's time on the pipeline clock: its stamp plus the frames this camera is
-        known to have lost (see Tracker.skipped_frames)."""
-        return frame.t + self.skipped.get(name, 0) / self.cfg.cameras.fps
+    @staticmethod
+    def clock(frame: Frame) -> float:
+        """The frame's time on the pipeline clock: its capture stamp (live) or what the recording
+        says (index / fps, or its timestamps file), never corrected by a guess. A frame a camera
+        lost is a gap in the stamps; a recording that hides its gaps must carry timestamps."""
+        return frame.t
 
     def process(self, name: str, frame: Frame) -> list[dict[str, Any]]:
         """One frame of one camera; frames must arrive in time order across both cameras."""
         cam = self._camera(name, frame)
         self.frames[name] += 1
         moving = self.belt.speed_cm_s >= self.cfg.detect.freeze_below_cm_s
+        t = self.clock(frame)
         blobs = cam.detector.detect(frame.image, learn=moving)
         if blobs is None:
-            self.belt.advance(self.clock(name, frame), [])
+            self.belt.advance(t, [])
             return []
-        lost = cam.tracker.skipped_frames(self.clock(name, frame), blobs, 1 / self.cfg.cameras.fps)
-        self.skipped[name] = self.skipped.get(name, 0) + lost
-        t = self.clock(name, frame)
         crops = None
         if name == "anterior":
             size = self.cfg.crops.size

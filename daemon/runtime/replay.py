@@ -51,7 +51,7 @@ class ReplaySummary:
     frames: dict[str, int]
     corrupt: dict[str, int]  # undecodable frames skipped by the source
     rejected: dict[str, int]  # decoded frames the detector refused (black, noise, torn)
-    lost: dict[str, int]  # frames missing from the recording, as the belt's motion shows
+    gaps: dict[str, int]  # frames missing from the recording, as its timestamps show
     objects: dict[str, int]  # detection events per camera
     tracks: dict[str, int]
     labels: int
@@ -78,7 +78,7 @@ class ReplaySummary:
             f"speed         {self.fps:.0f} frames/s both cameras together, {rt:.1f}x real time",
             f"dropped       {self.corrupt[a]}/{self.corrupt[p]} undecodable, "
             f"{self.rejected[a]}/{self.rejected[p]} rejected as corrupt, "
-            f"{self.lost[a]}/{self.lost[p]} missing (anterior/posterior)",
+            f"{self.gaps[a]}/{self.gaps[p]} missing by the stamps (anterior/posterior)",
             f"objects       {self.tracks[a]} anterior tracks, {self.tracks[p]} posterior tracks "
             f"({self.objects[a]}/{self.objects[p]} detections), {self.splits} touching splits",
             f"labels        {self.labels}: {self.removed} removed, {self.labels - self.removed} "
@@ -87,6 +87,23 @@ class ReplaySummary:
             f"belt          {self.speed_cm_s:.1f} cm/s at the end; distance correction "
             f"{self.offset_cm:+.1f} cm",
         ] + (self.learning.lines() if self.learning else [])
+
+
+class GapCounter:
+    """Frames each camera lost, read off its stamps: a step of more than 1.5 frame periods holds
+    round(step * fps) - 1 missing frames (undecodable ones included). Counted for the summary
+    only: the clock is the stamps."""
+
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self.missing = dict.fromkeys(CAMERAS, 0)
+        self._last: dict[str, float] = {}
+
+    def see(self, camera: str, frame: Frame) -> None:
+        last = self._last.get(camera)
+        self._last[camera] = frame.t
+        if last is not None and (frame.t - last) * self.fps > 1.5:
+            self.missing[camera] += round((frame.t - last) * self.fps) - 1
 
 
 def run_replay(
@@ -116,7 +133,11 @@ def _replay(
     after_minute: float,
 ) -> ReplaySummary:
     sources = {
-        name: open_source(cfg.resolve_source(getattr(cfg.cameras, name).source), cfg.cameras.fps)
+        name: open_source(
+            cfg.resolve_source(getattr(cfg.cameras, name).source),
+            cfg.cameras.fps,
+            cfg.timestamps_of(name),
+        )
         for name in CAMERAS
     }
     total = sum(s.frame_count for s in sources.values() if isinstance(s, VideoFileSource))
@@ -131,6 +152,7 @@ def _replay(
     bar = Progress(total, enabled=progress and sys.stderr.isatty())
     t0 = time.perf_counter()
     last_t = 0.0
+    gaps = GapCounter(cfg.cameras.fps)
     try:
         heads: dict[str, Frame] = {}
         for name in CAMERAS:
@@ -140,12 +162,13 @@ def _replay(
         while heads:
             # Time order across the two cameras; at equal times the anterior goes first, as its
             # tracks feed the belt speed the posterior uses.
-            name = min(heads, key=lambda n: (pipe.clock(n, heads[n]), CAMERAS.index(n)))
+            name = min(heads, key=lambda n: (pipe.clock(heads[n]), CAMERAS.index(n)))
             frame = heads.pop(name)
             events = pipe.process(name, frame)
             writer.write_all(events)
             counter.feed(events)
-            last_t = max(last_t, pipe.clock(name, frame))
+            last_t = max(last_t, pipe.clock(frame))
+            gaps.see(name, frame)
             following = feeds[name].next()
             if following is not None:
                 heads[name] = following
@@ -181,7 +204,7 @@ def _replay(
         rejected={
             n: pipe.cameras[n].detector.stats.rejected if n in pipe.cameras else 0 for n in CAMERAS
         },
-        lost={n: pipe.skipped.get(n, 0) for n in CAMERAS},
+        gaps=dict(gaps.missing),
         objects=dict(pipe.detections),
         tracks=dict(pipe.track_counts),
         labels=obs.labels,

@@ -27,7 +27,8 @@ class Track:
         self.frames[camera].append([frame, round(cx, 1), round(cy, 1), round(radius, 1)])
 
 
-def scene_toml(g: Geometry, fps: float) -> str:
+def scene_toml(g: Geometry, fps: float, timestamps: bool = False) -> str:
+    """timestamps: name each camera's timestamps file (its frames have gaps the video hides)."""
     def roi() -> str:
         return "[" + ", ".join(str(v) for v in g.roi) + "]"
 
@@ -42,11 +43,17 @@ def scene_toml(g: Geometry, fps: float) -> str:
         f"px_per_cm = {g.px_per_cm:.1f}\n"
         "[cameras.anterior]\n"
         'source = "anterior.mp4"\n'
-        f"roi = {roi()}  # belt band, x0 y0 x1 y1 px\n"
+        + (f'timestamps = "{stamps_name("anterior")}"\n' if timestamps else "")
+        + f"roi = {roi()}  # belt band, x0 y0 x1 y1 px\n"
         "[cameras.posterior]\n"
         'source = "posterior.mp4"\n'
-        f"roi = {roi()}\n"
+        + (f'timestamps = "{stamps_name("posterior")}"\n' if timestamps else "")
+        + f"roi = {roi()}\n"
     )
+
+
+def stamps_name(camera: str) -> str:
+    return f"{camera}.timestamps.txt"
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -23,11 +23,12 @@ from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.layout import Placed, lay_out
-from daemon.sim.records import Track, scene_toml, write_text_atomic, write_truth
+from daemon.sim.records import Track, scene_toml, stamps_name, write_text_atomic, write_truth
 from daemon.sim.render import CameraRenderer, Scene
 from daemon.sim.surface import BeltStrip
 from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
 from daemon.sim.worker import BRUISE_TASK, Outcome, decide
+from daemon.sources.stamps import format_timestamps
 
 # Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).
 _LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES = 1, 2, 3, 4, 5
@@ -170,7 +171,13 @@ def simulate(out_dir: Path, opts: SimOptions,
             w.release()
     truth = _truth(opts, p, tracks, frame_ticks, corrupt)
     write_truth(out_dir / "truth.json", truth)
-    write_text_atomic(out_dir / "scene.toml", scene_toml(g, opts.fps))
+    if opts.dropped_frames:
+        # The videos hold only the frames written, at a constant rate; the frames a camera
+        # lost are knowable only from each frame's own stamp, written beside the video.
+        for cam in CAMERAS:
+            stamps = format_timestamps([k / opts.fps for k in frame_ticks[cam]])
+            write_text_atomic(out_dir / stamps_name(cam), stamps)
+    write_text_atomic(out_dir / "scene.toml", scene_toml(g, opts.fps, opts.dropped_frames))
     if progress is not None:
         progress(1.0)
     return _summary(opts, p, truth, frame_ticks, time.perf_counter() - started)

@@ -10,6 +10,7 @@ import logging
 import threading
 import time
 from collections import deque
+from dataclasses import replace
 
 from daemon.sources.source import Frame, FrameSource
 
@@ -74,7 +75,9 @@ class Capture:
     def _rebase(self, frame: Frame) -> Frame:
         origin = clock_origin(self.source)
         if origin is not None and self._base is not None:
-            frame.t += origin - self._base
+            # The same stamp, counted from the run's origin instead of the camera's: a new
+            # frame, not an edited one (a frame's time is never changed once taken).
+            return replace(frame, t=frame.t + origin - self._base)
         return frame
 
     def _put(self, frame: Frame) -> None:

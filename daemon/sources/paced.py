@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 from daemon.sources.source import (
     Frame,
@@ -20,8 +21,9 @@ log = logging.getLogger("vegbot.source")
 
 
 class PacedFileSource(FrameSource):
-    def __init__(self, path: str, fps: float) -> None:
-        inner = open_source(path, fps)
+    def __init__(self, path: str, fps: float, timestamps: str | None = None) -> None:
+        inner = open_source(path, fps, timestamps)
+        self._stamped = timestamps is not None
         assert isinstance(inner, VideoFileSource | ImageFolderSource)
         self._inner = inner
         self.name = path
@@ -42,13 +44,13 @@ class PacedFileSource(FrameSource):
         self.t0 = time.monotonic()
         for frame in self._inner:
             # The inner index counts skipped (corrupt) frames, so pacing by it keeps real time
-            # across gaps, as a camera's clock would.
-            due = self.t0 + frame.index / self.fps
+            # across gaps, as a camera's clock would; a recording's own stamps hold the frames
+            # its camera lost as well.
+            due = self.t0 + (frame.t if self._stamped else frame.index / self.fps)
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            frame.t = time.monotonic() - self.t0
-            yield frame
+            yield replace(frame, t=time.monotonic() - self.t0)  # stamped at "grab", as V4L2
 
     def describe(self) -> str:
         return f"{self._inner.describe()}, played paced at {self.fps:g} fps"

@@ -20,14 +20,18 @@ import cv2
 import numpy as np
 
 from daemon.errors import SourceError
+from daemon.sources.stamps import load_timestamps
 
 log = logging.getLogger("vegbot.source")
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
 
-@dataclass
+@dataclass(frozen=True)
 class Frame:
+    """Frozen: a frame's time is its capture stamp, set once where it is captured (or read from
+    the recording) and never corrected downstream."""
+
     index: int  # 0-based position in this camera's stream, counting skipped frames
     t: float  # seconds on the pipeline's clock
     image: np.ndarray  # BGR, full resolution
@@ -60,10 +64,11 @@ class VideoFileSource(FrameSource):
     # after this many consecutive failures (a truncated file ends here, cleanly).
     MAX_CONSECUTIVE_FAILURES = 30
 
-    def __init__(self, path: str, fps: float) -> None:
+    def __init__(self, path: str, fps: float, timestamps: str | None = None) -> None:
         self.name = path
         self.fps = fps
         self.stats = SourceStats()
+        self._clock = _FileClock(fps, timestamps)
         p = Path(path)
         if not p.exists():
             raise SourceError(f"{path}: video file not found")
@@ -108,7 +113,7 @@ class VideoFileSource(FrameSource):
 
     def _deliver(self, index: int, image: np.ndarray) -> Frame:
         self.stats.delivered += 1
-        return Frame(index, index / self.fps, image)
+        return Frame(index, self._clock.t(index, self.name), image)
 
     def describe(self) -> str:
         w, h = self.size
@@ -118,11 +123,30 @@ class VideoFileSource(FrameSource):
         self._cap.release()
 
 
+class _FileClock:
+    """A recording's frame times: its timestamps file where it has one, else index / fps."""
+
+    def __init__(self, fps: float, timestamps: str | None) -> None:
+        self.fps = fps
+        self.path = timestamps
+        self.stamps = load_timestamps(timestamps) if timestamps is not None else None
+
+    def t(self, index: int, source: str) -> float:
+        if self.stamps is None:
+            return index / self.fps
+        if index >= len(self.stamps):
+            raise SourceError(
+                f"{self.path}: holds {len(self.stamps)} timestamps, but {source} has more frames"
+            )
+        return self.stamps[index]
+
+
 class ImageFolderSource(FrameSource):
-    def __init__(self, path: str, fps: float) -> None:
+    def __init__(self, path: str, fps: float, timestamps: str | None = None) -> None:
         self.name = path
         self.fps = fps
         self.stats = SourceStats()
+        self._clock = _FileClock(fps, timestamps)
         p = Path(path)
         if not p.is_dir():
             raise SourceError(f"{path}: image folder not found")
@@ -140,7 +164,7 @@ class ImageFolderSource(FrameSource):
                 log.warning("%s: unreadable image, skipped", f)
                 continue
             self.stats.delivered += 1
-            yield Frame(index, index / self.fps, image)
+            yield Frame(index, self._clock.t(index, self.name), image)
 
     def describe(self) -> str:
         return f"{self.name}: {len(self.files)} images at {self.fps:g} fps"
@@ -198,12 +222,13 @@ class V4L2Source(FrameSource):
         self._cap.release()
 
 
-def open_source(source: str, fps: float) -> FrameSource:
+def open_source(source: str, fps: float, timestamps: str | None = None) -> FrameSource:
+    """timestamps: a recording's stamps file (daemon.sources.stamps); a camera stamps its own."""
     if source.startswith("/dev/video") or source.isdigit():
         return V4L2Source(source, fps)
     if Path(source).is_dir():
-        return ImageFolderSource(source, fps)
-    return VideoFileSource(source, fps)
+        return ImageFolderSource(source, fps, timestamps)
+    return VideoFileSource(source, fps, timestamps)
 
 
 class Prefetcher:

@@ -72,7 +72,6 @@ class TrackUpdate:
 
 
 class Tracker:
-    MAX_SKIPPED = 3  # a longer gap ends the tracks anyway
     # A clipped object close in time to its whole view is placed by belt travel (precise to a
     # pixel); further off, the speed estimate may be stale (the belt slowing while the object
     # is half out of view), so its own edge still in view places it.
@@ -127,34 +126,6 @@ class Tracker:
                 still.append(track)
         self.active = still
         return out
-
-    def skipped_frames(self, t: float, blobs: list[Blob], frame_dt: float) -> int:
-        """Frames the camera lost just before this one, judged by how far the objects moved.
-
-        A recording stamped by frame index cannot show a gap in time, but the belt can: if the
-        objects moved two frames' worth of belt since the last frame, one frame is missing, and
-        this camera's clock must move on by one frame more. A live camera's timestamps already
-        hold the gap, so it measures zero here."""
-        step = self.belt.speed_cm_s * frame_dt * self.geom.px_per_cm
-        if step < 4.0 or not blobs:
-            return 0
-        ux, uy = self.geom.axis
-        tracks = [tr for tr in self.active if not tr.last.blob.clipped and tr.missed == 0]
-        if not tracks:
-            return 0
-        errors = []
-        for k in range(self.MAX_SKIPPED + 1):
-            per_track = []
-            for tr in tracks:
-                last = tr.last.blob
-                d = self.belt.travel(tr.last.t, t) * self.geom.px_per_cm + k * step
-                px, py = last.cx + d * ux, last.cy + d * uy
-                per_track.append(min(math.hypot(b.cx - px, b.cy - py) for b in blobs))
-            errors.append(float(np.median(per_track)))
-        best = int(np.argmin(errors))
-        if best and errors[0] > 0.35 * step and errors[best] < min(0.5 * errors[0], 0.3 * step):
-            return best
-        return 0
 
     def flush(self) -> TrackUpdate:
         """End of stream: finish every track."""

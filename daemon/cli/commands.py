@@ -70,6 +70,11 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         default=0.5,
         help="Table II: predict removed when p_remove >= this (default 0.5)",
     )
+    p.add_argument(
+        "--size",
+        metavar="WxH",
+        help="image size for the centre-in-view score, where the truth has no width/height",
+    )
     p.set_defaults(func=cmd_score)
 
     p = sub.add_parser(
@@ -163,12 +168,22 @@ def cmd_score(args: argparse.Namespace) -> int:
         after_minute=args.after_minute,
         until_minute=args.until_minute,
         threshold=args.threshold,
+        size=_size(args.size),
     )
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:
         print("\n".join(result.lines()))
     return 0
+
+
+def _size(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    w, sep, h = text.lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+        raise ConfigError(f"--size must be WIDTHxHEIGHT in pixels (e.g. 640x480), not {text!r}")
+    return int(w), int(h)
 
 
 def cmd_detect(args: argparse.Namespace) -> int:

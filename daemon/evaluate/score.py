@@ -3,7 +3,15 @@
 
 Detection (DESIGN.md "Scoring"): a detection is correct when its centre lies within the radius of
 an object's circumscribing circle, one detection per object; per camera,
-accuracy = matched / (ground-truth objects + unmatched detections), over all frames.
+accuracy = matched / (ground-truth objects + unmatched detections), over all frames. *Strict*
+counts every object the truth lists (any part in the image); *centre in view* counts an object
+only in frames where its centre is inside the image, and a detection matched to one whose centre
+is outside neither counts nor is penalised (the matching itself is the same).
+
+One track per object: each complete object (its posterior passage ends inside the footage) should
+carry exactly one labelled anterior track, a track belonging to the object most of its detections
+matched; the figure is objects with exactly one / (objects + extra labelled tracks of an object +
+labelled tracks that belong to no object).
 
 Labels: each anterior track is the object most of its detections matched. Every object that
 crossed the anterior view early enough to have reached the posterior view before the footage
@@ -44,6 +52,19 @@ class DetectionScore:
     @property
     def accuracy(self) -> float:
         return self.matched / max(1, self.objects + self.false)
+
+
+@dataclass
+class OneTrackScore:
+    objects: int = 0  # complete objects
+    exactly_one: int = 0
+    unlabelled: int = 0  # complete objects with no labelled track
+    extra: int = 0  # labelled tracks of a complete object beyond its first
+    stray: int = 0  # labelled tracks that belong to no object
+
+    @property
+    def figure(self) -> float:
+        return self.exactly_one / max(1, self.objects + self.extra + self.stray)
 
 
 @dataclass
@@ -142,8 +163,11 @@ class SelectionScore:
 
 @dataclass
 class Score:
-    detection: dict[str, DetectionScore]
+    detection: dict[str, DetectionScore]  # strict
     labels: LabelScore
+    # Centre in view; None when the image size is unknown (truth without width/height).
+    detection_in_view: dict[str, DetectionScore] | None = None
+    one_track: OneTrackScore = field(default_factory=OneTrackScore)
     selection: SelectionScore | None = None  # None: the events hold no predictions
     predictions: int = 0  # prediction events
     predictions_model_zero: int = 0  # of them, made with no model yet
@@ -154,6 +178,13 @@ class Score:
             "detection": {
                 c: {**asdict(s), "accuracy": s.accuracy} for c, s in self.detection.items()
             },
+            "detection_in_view": None
+            if self.detection_in_view is None
+            else {
+                c: {**asdict(s), "accuracy": s.accuracy}
+                for c, s in self.detection_in_view.items()
+            },
+            "one_track": {**asdict(self.one_track), "figure": self.one_track.figure},
             "labels": {
                 **asdict(self.labels),
                 "accuracy": self.labels.accuracy,
@@ -171,15 +202,28 @@ class Score:
 
     def lines(self) -> list[str]:
         out = [
-            "Table I - detection accuracy",
-            f"  {'camera':<10} {'objects':>8} {'matched':>8} {'false':>6} {'accuracy':>9}",
+            "Table I - detection accuracy: strict (every object with any part in view) and "
+            "centre in view",
+            f"  {'camera':<10} {'objects':>8} {'matched':>8} {'false':>6} {'strict':>8}   "
+            f"{'objects':>8} {'matched':>8} {'false':>6} {'in view':>8}",
         ]
         for cam, s in self.detection.items():
-            out.append(
-                f"  {cam:<10} {s.objects:>8} {s.matched:>8} {s.false:>6} {100 * s.accuracy:>8.2f}%"
+            line = (
+                f"  {cam:<10} {s.objects:>8} {s.matched:>8} {s.false:>6} {100 * s.accuracy:>7.2f}%"
             )
+            v = None if self.detection_in_view is None else self.detection_in_view.get(cam)
+            if v is None:
+                line += "   centre in view: image size unknown (truth has no width/height)"
+            else:
+                line += f"   {v.objects:>8} {v.matched:>8} {v.false:>6} {100 * v.accuracy:>7.2f}%"
+            out.append(line)
+        one = self.one_track
         lab = self.labels
         out += [
+            f"One track per object: {one.exactly_one} of {one.objects} complete objects carry "
+            f"exactly one labelled anterior track: {100 * one.figure:.2f}%",
+            f"  ({one.unlabelled} with none, {one.extra} extra labelled tracks on an object, "
+            f"{one.stray} labelled tracks on no object)",
             "Labels - removed vs kept, against what the worker did",
             f"  judged {lab.judged} objects: accuracy {100 * lab.accuracy:.2f}%  "
             f"({lab.unlabelled} unlabelled, {lab.spurious} labels on non-objects)",
@@ -222,15 +266,23 @@ def score(
     after_minute: float = DEFAULT_AFTER_MINUTE,
     until_minute: float | None = None,
     threshold: float = DEFAULT_THRESHOLD,
+    size: tuple[int, int] | None = None,
 ) -> Score:
+    """size: the image's (width, height) where the truth does not give it."""
+    size = truth.size or size
     detections = detections_by_frame(events)
     votes: Votes = defaultdict(Counter)
-    det_scores = {}
+    det_scores, in_view = {}, {}
     for cam, by_frame in detections.items():
-        det_scores[cam] = _score_camera(
-            truth_by_frame(truth, cam), by_frame, votes if cam == "anterior" else None
+        det_scores[cam], in_view[cam] = _score_camera(
+            truth_by_frame(truth, cam), by_frame, votes if cam == "anterior" else None, size
         )
-    result = Score(det_scores, _score_labels(truth, events, votes))
+    result = Score(
+        det_scores,
+        _score_labels(truth, events, votes),
+        detection_in_view=None if size is None else in_view,
+        one_track=_score_one_track(truth, events, votes),
+    )
     preds = [e for e in events if e["type"] == "prediction"]
     if preds:
         result.predictions = len(preds)
@@ -244,7 +296,8 @@ def score(
 def object_records(truth: Truth, events: list[dict[str, Any]]) -> list[ObjectRecord]:
     """Every object seen in the anterior view, with the prediction Table II scores it by."""
     votes: Votes = defaultdict(Counter)
-    _score_camera(truth_by_frame(truth, "anterior"), detections_by_frame(events)["anterior"], votes)
+    dets = detections_by_frame(events)["anterior"]
+    _score_camera(truth_by_frame(truth, "anterior"), dets, votes, None)
     return _records(truth, events, votes)
 
 
@@ -306,18 +359,26 @@ def _score_camera(
     gt: dict[int, list[tuple[int, float, float, float]]],
     dets: Detections,
     votes: Votes | None,
-) -> DetectionScore:
-    s = DetectionScore()
+    size: tuple[int, int] | None,
+) -> tuple[DetectionScore, DetectionScore]:
+    """(strict, centre in view) from one matching; the second is empty when size is None."""
+    strict, view = DetectionScore(), DetectionScore()
+    width, height = size or (0, 0)
     for f in set(gt) | set(dets):
         objs, ds = gt.get(f, []), dets.get(f, [])
-        s.objects += len(objs)
         pairs = match_frame(objs, ds)
         if votes is not None:
             for i, j in pairs:
                 votes[ds[j][2]][objs[i][0]] += 1
-        s.matched += len(pairs)
-        s.false += len(ds) - len(pairs)
-    return s
+        strict.objects += len(objs)
+        strict.matched += len(pairs)
+        strict.false += len(ds) - len(pairs)
+        # Pixel-index coordinates: the image's pixel centres run 0..width-1.
+        inside = [0.0 <= x <= width - 1 and 0.0 <= y <= height - 1 for _, x, y, _ in objs]
+        view.objects += sum(inside)
+        view.matched += sum(inside[i] for i, _ in pairs)
+        view.false += len(ds) - len(pairs)  # matched to a centre outside: neither way
+    return strict, view
 
 
 def match_frame(
@@ -375,6 +436,30 @@ def _score_labels(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> L
         s.labelled_removed += said
         s.true_removed += said and o.removed
     return s
+
+
+def _score_one_track(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> OneTrackScore:
+    track_obj = _track_objects(votes)
+    complete = {o.id for o in _complete(truth)}
+    per_object: Counter[int] = Counter()
+    s = OneTrackScore(objects=len(complete))
+    for tr in _labels(events):
+        if tr not in track_obj:
+            s.stray += 1
+        elif track_obj[tr][0] in complete:
+            per_object[track_obj[tr][0]] += 1
+    s.exactly_one = sum(n == 1 for n in per_object.values())
+    s.extra = sum(n - 1 for n in per_object.values())
+    s.unlabelled = len(complete) - len(per_object)
+    return s
+
+
+def _complete(truth: Truth) -> list[Any]:
+    """Objects whose passage is complete: the truth's own `complete` where it gives one, else
+    the estimate that judges labels."""
+    if any(o.complete is not None for o in truth.objects):
+        return [o for o in truth.objects if o.complete and o.frames["anterior"]]
+    return _judgeable(truth)
 
 
 def _records(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> list[ObjectRecord]:

@@ -18,12 +18,17 @@ class TruthObject:
     removed: bool
     # camera -> list of (frame, cx, cy, radius)
     frames: dict[str, list[tuple[int, float, float, float]]]
+    # The truth's own word on whether the object's posterior passage ends inside the footage;
+    # None: it does not say (the scorer then estimates it).
+    complete: bool | None = None
 
 
 @dataclass(frozen=True)
 class Truth:
     fps: float
     objects: list[TruthObject]
+    # Image size in pixels, for "centre in view" scoring; None where the truth does not say.
+    size: tuple[int, int] | None = None
 
 
 def load_truth(path: str | Path) -> Truth:
@@ -55,6 +60,10 @@ def _parse(data: Any) -> Truth:
                 bool(o.get("target", False)),
                 bool(o["removed"]),
                 frames,
+                None if o.get("complete") is None else bool(o["complete"]),
             )
         )
-    return Truth(float(data["fps"]), objects)
+    size = None
+    if data.get("width") is not None and data.get("height") is not None:
+        size = (int(data["width"]), int(data["height"]))
+    return Truth(float(data["fps"]), objects, size)

@@ -214,6 +214,8 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
         })
     return {
         "fps": float(opts.fps),
+        "width": g.width,  # image size, for scoring with the centre in view
+        "height": g.height,
         "objects": objects,
         "version": 1,
         "options": asdict(opts),

@@ -45,7 +45,7 @@ def test_a_stop_keeps_the_track():
     assert len(finished) == 1 and finished[0].hits == len(xs)
 
 
-def test_clipped_entry_is_placed_from_the_full_view_and_slivers_are_dropped():
+def test_clipped_entry_is_placed_from_the_full_view_even_with_its_centre_outside():
     # A 42 px square (circumscribing radius 30) entering at 15 px per frame: true centres
     # -20, -5, 10, 25, 40, ...; while it is cut by the image edge, the box covers only the part
     # in view and its centre is wrong.
@@ -57,8 +57,10 @@ def test_clipped_entry_is_placed_from_the_full_view_and_slivers_are_dropped():
         frames.append([b])
     dets, _, _, _ = run(frames, speed=37.5)
     by_frame = {d["frame"]: d["cx"] for d in dets}
-    assert 0 not in by_frame and 1 not in by_frame  # centre outside the image: no detection
-    assert abs(by_frame[2] - 10) < 1.5 and abs(by_frame[3] - 25) < 1.5
+    # Frames 0 and 1: centre outside the image, yet part of the object is in view: a detection
+    # of it, placed where it is, on the one track the object has.
+    assert all(abs(by_frame[f] - x) < 1.5 for f, x in enumerate(true))
+    assert len({d["track"] for d in dets}) == 1
 
 
 def test_clipped_object_parked_at_the_edge_is_placed_by_its_own_edge():

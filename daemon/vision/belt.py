@@ -45,9 +45,6 @@ class BeltFrame:
         d = travel_cm * self.px_per_cm
         return d * ux, d * uy
 
-    def inside(self, cx: float, cy: float) -> bool:
-        return 0.0 <= cx < self.width and 0.0 <= cy < self.height
-
 
 class BeltMotion:
     """Online speed estimate (cm/s) from tracked objects, and the odometer it drives.

@@ -2,8 +2,9 @@
 
 A blob clipped by the edge of the view has a wrong centre. Its detection is held back until the
 track has seen the whole object once; then it is placed where that full view says the object was,
-moved by the belt's travel — and dropped if that centre lies outside the image, as a sliver of an
-object whose centre is not yet in view is not a detection of it."""
+moved by the belt's travel — outside the image, too, when only part of the object is in view: the
+object is there (ground truth lists it while any part is in the image), and it is the same track
+as its whole view, so it stays one track per object."""
 
 from __future__ import annotations
 
@@ -196,14 +197,12 @@ class Tracker:
         if not full and not final:
             return  # wait: a full view may still come and place the clipped ones
         for obs in track.obs[track.emitted :]:
-            event = self._detection(track, obs, full)
-            if event is not None:
-                events.append(event)
+            events.append(self._detection(track, obs, full))
         track.emitted = len(track.obs)
 
     def _detection(
         self, track: Track, obs: Observation, full: list[Observation]
-    ) -> dict[str, Any] | None:
+    ) -> dict[str, Any]:
         b = obs.blob
         cx, cy, w, h, angle = b.cx, b.cy, b.w, b.h, b.angle
         if b.clipped and full:
@@ -214,8 +213,6 @@ class Tracker:
             else:
                 cx, cy = self._placed(b, ref.blob)
             w, h, angle = ref.blob.w, ref.blob.h, ref.blob.angle
-            if not self.geom.inside(cx, cy):
-                return None
         return {
             "type": "detection",
             "camera": self.camera,

@@ -68,8 +68,11 @@ class ObserveConfig:
     tolerance: float = 1.0  # d, in circumscribing-circle radii (the paper: 1 radius)
     moved_tolerance: float = 2.5  # a leftover posterior object this close was moved, not removed
     settle_s: float = 0.3  # wait past the posterior exit before calling a label
-    # A posterior object this far in mean colour (BGR, 0..441) is another object, however close.
-    colour_tolerance: float = 60.0
+    # A posterior object this far in chromaticity (b, g, r) / (b + g + r) is another object,
+    # however close. Chromaticity ignores brightness, so exposure, the light and the belt's own
+    # brightness do not move it; one object across the two views differs by <= 0.04 on our
+    # simulator and the foreign clip, kinds of other colours by 0.2 and more.
+    chroma_tolerance: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -286,8 +289,8 @@ def _observe(t: Table) -> ObserveConfig:
         tolerance=t.getfloat("tolerance", d.tolerance, above=0.0, maxval=20.0),
         moved_tolerance=t.getfloat("moved_tolerance", d.moved_tolerance, minval=0.0, maxval=50.0),
         settle_s=t.getfloat("settle_s", d.settle_s, minval=0.0, maxval=60.0),
-        colour_tolerance=t.getfloat(
-            "colour_tolerance", d.colour_tolerance, above=0.0, maxval=442.0
+        chroma_tolerance=t.getfloat(
+            "chroma_tolerance", d.chroma_tolerance, above=0.0, maxval=1.5
         ),
     )
     t.check_unused()

@@ -69,7 +69,7 @@ class Observer:
             return False
         d = math.hypot(a.mark_cm - b.mark_cm, a.across_cm - b.across_cm)
         near = d <= self.cfg.tolerance * min(a.radius_cm, b.radius_cm)
-        return near and _colour_gap(a, b) <= self.cfg.colour_tolerance
+        return near and _chroma_gap(a, b) <= self.cfg.chroma_tolerance
 
     def add_posterior(self, track: TrackSummary) -> None:
         self.posterior.append(_Posterior(track))
@@ -93,22 +93,41 @@ class Observer:
         return events
 
     def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
-        best, best_d = None, math.inf
-        for p in self.posterior:
-            if p.claimed or _colour_gap(a, p.track) > self.cfg.colour_tolerance:
-                continue
-            d = self._distance(a, p.track)
-            if d < best_d:
-                best, best_d = p, d
-        if best is not None and best_d <= self.cfg.tolerance * a.radius_cm:
-            return best, False
+        """The paper's match first: the nearest posterior object of the same colour within d of
+        where belt travel puts this one. Once the object is due and none was there, one the
+        worker's hands moved: within the moved tolerance, alike in size, shape and colour
+        together, the nearest in position and look combined."""
+        free = [
+            p
+            for p in self.posterior
+            if not p.claimed and _chroma_gap(a, p.track) <= self.cfg.chroma_tolerance
+        ]
+        near = min(free, key=lambda p: self._distance(a, p.track), default=None)
+        if near is not None and self._distance(a, near.track) <= self.cfg.tolerance * a.radius_cm:
+            return near, False
         if not self._due(a):
             return None, False
-        if best is not None:
-            similar_size = abs(best.track.radius_cm - a.radius_cm) <= 0.35 * a.radius_cm
-            if best_d <= self.cfg.moved_tolerance * a.radius_cm and similar_size:
-                return best, True
+        moved = [
+            (self._distance(a, p.track) / a.radius_cm + self._look_gap(a, p.track), i, p)
+            for i, p in enumerate(free)
+            if self._distance(a, p.track) <= self.cfg.moved_tolerance * a.radius_cm
+            and self._look_gap(a, p.track) <= 1.0
+        ]
+        if moved:
+            return min(moved, key=lambda c: c[:2])[2], True
         return self._covering(a), False
+
+    # A moved object keeps its size and its shape (a turn leaves both), within what segmenting
+    # one object twice differs by: radius 35 %, elongation 40 %.
+    SIZE_TOL = 0.35
+    SHAPE_TOL = 0.4
+
+    def _look_gap(self, a: TrackSummary, p: TrackSummary) -> float:
+        """How unlike two tracks look, in units of each cue's tolerance (<= 1: alike)."""
+        size = abs(math.log(p.radius_cm / a.radius_cm)) / math.log(1 + self.SIZE_TOL)
+        shape = abs(math.log(p.elongation / a.elongation)) / math.log(1 + self.SHAPE_TOL)
+        colour = _chroma_gap(a, p) / self.cfg.chroma_tolerance
+        return max(size, shape, colour)
 
     def _covering(self, a: TrackSummary) -> _Posterior | None:
         """Touching neighbours can merge into one blob behind the worker. A posterior blob much
@@ -188,8 +207,8 @@ class Observer:
         self.posterior = []
 
 
-def _colour_gap(a: TrackSummary, p: TrackSummary) -> float:
-    return math.dist(a.colour, p.colour)
+def _chroma_gap(a: TrackSummary, p: TrackSummary) -> float:
+    return math.dist(a.chroma, p.chroma)
 
 
 def _stitch(first: TrackSummary, second: TrackSummary) -> TrackSummary:

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import pytest
 
 from daemon.config import ObserveConfig
@@ -82,3 +84,51 @@ def test_distance_correction_is_learned_from_matches():
         obs.add_posterior(summary(100 + i, "posterior", 20.0 * i + 92.0))  # tape said 90, it's 92
     drive(belt, obs, 8.0)
     assert obs.offset_cm == pytest.approx(2.0)
+
+
+def look(tid, camera, mark, across=0.0, radius=3.0, colour=(40.0, 60.0, 150.0), elongation=1.1):
+    s = sum(colour)
+    return replace(
+        summary(tid, camera, mark, across, radius),
+        colour=colour,
+        chroma=(colour[0] / s, colour[1] / s, colour[2] / s),
+        elongation=elongation,
+    )
+
+
+def test_colour_is_compared_whatever_the_brightness_of_each_view():
+    # The posterior camera sees everything 1.8x brighter (a light belt normalised otherwise, an
+    # exposure step): the same object, still the same colour.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(look(1, "anterior", 0.0))
+    obs.add_posterior(look(2, "posterior", 90.5, colour=(72.0, 108.0, 270.0)))
+    labels, _ = drive(belt, obs, 4.0)
+    assert [(e["track"], e["removed"], e["moved"]) for e in labels] == [(1, False, False)]
+
+
+def test_a_moved_neighbour_is_matched_by_travel_size_shape_and_colour_together():
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    # A round red object, and an orange cucumber beside it; both nudged by the worker.
+    obs.add_anterior(look(1, "anterior", 0.0, across=-4.0))
+    obs.add_anterior(look(2, "anterior", 2.0, across=5.0, colour=(30.0, 110.0, 160.0),
+                          elongation=3.0))
+    # Posterior: the cucumber moved 4 cm sideways and turned (its elongation stays); a red
+    # round object moved 5 cm. Each belongs to its own origin, not to the nearer stranger.
+    obs.add_posterior(look(3, "posterior", 92.0, across=1.0, colour=(30.0, 110.0, 160.0),
+                           elongation=2.9))
+    obs.add_posterior(look(4, "posterior", 90.0, across=0.5))
+    labels, _ = drive(belt, obs, 8.0)
+    got = {e["track"]: (e["removed"], e["posterior_track"]) for e in labels}
+    assert got == {1: (False, 4), 2: (False, 3)}
+
+
+def test_a_stranger_of_another_shape_or_colour_does_not_keep_a_removed_object():
+    for other in ({"elongation": 3.0}, {"colour": (150.0, 60.0, 40.0)}, {"radius": 5.0}):
+        belt = BeltMotion(50.0)
+        obs = observer(belt)
+        obs.add_anterior(look(1, "anterior", 0.0))  # taken by the worker
+        obs.add_posterior(look(2, "posterior", 90.0, across=5.0, **other))  # a neighbour
+        labels, _ = drive(belt, obs, 8.0)
+        assert [(e["track"], e["removed"]) for e in labels] == [(1, True)], other

@@ -75,6 +75,11 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         metavar="WxH",
         help="image size for the centre-in-view score, where the truth has no width/height",
     )
+    p.add_argument(
+        "--per-minute",
+        action="store_true",
+        help="also print label accuracy for each minute of belt (a drifting clock shows here)",
+    )
     p.set_defaults(func=cmd_score)
 
     p = sub.add_parser(
@@ -149,7 +154,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_score(args: argparse.Namespace) -> int:
-    from daemon.evaluate.score import score
+    from dataclasses import asdict
+
+    from daemon.evaluate.score import label_minutes, score
     from daemon.evaluate.truth import load_truth
     from daemon.events import read_events
 
@@ -162,18 +169,28 @@ def cmd_score(args: argparse.Namespace) -> int:
         )
     if not 0.0 <= args.threshold <= 1.0:
         raise ConfigError(f"--threshold must be between 0 and 1, not {args.threshold:g}")
+    truth, events = load_truth(args.truth), read_events(args.events)
     result = score(
-        load_truth(args.truth),
-        read_events(args.events),
+        truth,
+        events,
         after_minute=args.after_minute,
         until_minute=args.until_minute,
         threshold=args.threshold,
         size=_size(args.size),
     )
+    minutes = label_minutes(truth, events) if args.per_minute else []
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2))
+        d = result.as_dict()
+        if args.per_minute:
+            d["label_minutes"] = [{**asdict(m), "accuracy": m.accuracy} for m in minutes]
+        print(json.dumps(d, indent=2))
     else:
         print("\n".join(result.lines()))
+        for i, m in enumerate(minutes):
+            print(
+                f"  minute {i:>3}: {100 * m.accuracy:6.2f}% of {m.judged} objects "
+                f"({m.unlabelled} unlabelled, {m.spurious} labels on non-objects)"
+            )
     return 0
 
 

@@ -438,6 +438,36 @@ def _score_labels(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> L
     return s
 
 
+def label_minutes(truth: Truth, events: list[dict[str, Any]]) -> list[LabelScore]:
+    """Label accuracy per minute of belt, by when each judged object entered the anterior view;
+    spurious labels count in the minute their track's label was written. A clock that drifts
+    shows here as accuracy falling with time."""
+    votes: Votes = defaultdict(Counter)
+    dets = detections_by_frame(events)["anterior"]
+    _score_camera(truth_by_frame(truth, "anterior"), dets, votes, None)
+    track_obj = _track_objects(votes)
+    labels = _labels(events)
+    best = _strongest(labels, track_obj)
+    judged = _judgeable(truth)
+    last = max((o.frames["anterior"][0][0] for o in judged), default=0)
+    minutes = [LabelScore() for _ in range(int(last / truth.fps // 60) + 1)]
+    for tr, (_, t) in labels.items():
+        if tr not in track_obj and math.isfinite(t):
+            minutes[min(len(minutes) - 1, int(t // 60))].spurious += 1
+    for o in judged:
+        s = minutes[int(o.frames["anterior"][0][0] / truth.fps // 60)]
+        s.judged += 1
+        s.actually_removed += o.removed
+        if o.id not in best:
+            s.unlabelled += 1
+            continue
+        said = labels[best[o.id]][0]
+        s.correct += said == o.removed
+        s.labelled_removed += said
+        s.true_removed += said and o.removed
+    return minutes
+
+
 def _score_one_track(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> OneTrackScore:
     track_obj = _track_objects(votes)
     complete = {o.id for o in _complete(truth)}

@@ -63,6 +63,10 @@ class TrackSummary:
     colour: tuple[float, float, float]  # median over full views, BGR
     hits: int
     crops: tuple[np.ndarray, ...]
+    # Median over full views of the colour's chromaticity, (b, g, r) / (b + g + r): blind to
+    # brightness, so to each camera's exposure and to how bright its belt is.
+    chroma: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
+    elongation: float = 1.0  # median long / short side of the box: kept when the object turns
 
 
 @dataclass
@@ -266,6 +270,8 @@ class Tracker:
             colour=_median_colour(views),
             hits=len(track.obs),
             crops=_evenly(tuple(o.crop for o in track.obs if o.crop is not None), self.keep_crops),
+            chroma=_median_chroma(views),
+            elongation=float(np.median([_elongation(o.blob) for o in views])),
         )
 
 
@@ -279,6 +285,17 @@ def _is_intrusion(track: Track) -> bool:
 def _median_colour(views: list[Observation]) -> tuple[float, float, float]:
     b, g, r = np.median([o.blob.colour for o in views], axis=0)
     return float(b), float(g), float(r)
+
+
+def _median_chroma(views: list[Observation]) -> tuple[float, float, float]:
+    colours = np.array([o.blob.colour for o in views], np.float64)
+    sums = colours.sum(axis=1, keepdims=True)
+    b, g, r = np.median(colours / np.maximum(sums, 1e-6), axis=0)
+    return float(b), float(g), float(r)
+
+
+def _elongation(blob: Blob) -> float:
+    return max(blob.w, blob.h) / max(min(blob.w, blob.h), 1e-6)
 
 
 def _evenly(items: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:

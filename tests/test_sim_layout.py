@@ -8,7 +8,7 @@ import pytest
 
 from daemon.sim import lighting
 from daemon.sim.geometry import Geometry
-from daemon.sim.kinds import KIND_NAMES, make_shape, make_sprite, random_look
+from daemon.sim.kinds import PAPER_KINDS, make_shape, make_sprite, random_look
 from daemon.sim.layout import Placed, circle, lay_out, shape_for
 from daemon.sim.scenario import SimOptions, plan
 from daemon.sim.timeline import varying_belt
@@ -27,7 +27,7 @@ def test_about_1_2_objects_per_second_of_all_kinds(seed):
     objects = lay_out(G, FIVE_MIN_PX, np.random.default_rng(seed), touching=False)
     assert 1.05 <= len(objects) / 300 <= 1.4
     kinds = [o.look.kind for o in objects]
-    assert set(kinds) == set(KIND_NAMES)
+    assert set(kinds) == set(PAPER_KINDS)
     assert all(o.group is None for o in objects)
 
 
@@ -110,7 +110,7 @@ def test_worker_nudges_a_few_kept_objects_without_pushing_them_off_or_into_other
 
 def test_sprite_geometry_matches_its_body():
     rng = np.random.default_rng(8)
-    for kind in KIND_NAMES:
+    for kind in PAPER_KINDS:
         look = random_look(kind, rng)
         sprite, shape = make_sprite(look, 12.0), make_shape(look, 12.0)
         # Size per the brief: about 4-10 cm long, i.e. 50-130 px across.
@@ -153,9 +153,9 @@ def test_lighting_drifts_flickers_and_jumps_independently_per_camera():
 
 def test_options_are_validated():
     plan(SimOptions(task=0, minutes=0.1))  # the bruise task
-    with pytest.raises(ValueError, match="bruised objects.*1..7"):
-        plan(SimOptions(task=8))
-    with pytest.raises(ValueError, match="1..7"):
+    with pytest.raises(ValueError, match="bruised objects.*1..12"):
+        plan(SimOptions(task=13))
+    with pytest.raises(ValueError, match="1..12"):
         plan(SimOptions(task=-1))
     with pytest.raises(ValueError, match="minutes"):
         plan(SimOptions(minutes=0))

@@ -8,8 +8,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from daemon.sim.geometry import DIRECTIONS
 from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.scenario import SimOptions, SimSummary, simulate
+from daemon.sim.style import HELD_OUT_SEEDS, HELD_OUT_STYLES, STYLE_NAMES, is_held_out
 from daemon.sim.worker import BRUISE_TASK
 
 EX_USAGE = 64
@@ -34,6 +36,27 @@ def _probability(value: str) -> float:
     if not 0.0 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"must be within 0..1, got {value}")
     return v
+
+
+def _frame_size(value: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not WxH (e.g. 640x480): {value!r}") from None
+    return w, h
+
+
+def _bgr(value: str) -> tuple[float, float, float]:
+    """B,G,R (0..255 each), or a hex colour #RRGGBB."""
+    v = value.strip()
+    try:
+        if v.startswith("#") and len(v) == 7:
+            r, g, b = (int(v[i : i + 2], 16) for i in (1, 3, 5))
+            return float(b), float(g), float(r)
+        b_, g_, r_ = (float(c) for c in v.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not B,G,R or #RRGGBB: {value!r}") from None
+    return b_, g_, r_
 
 
 def _task(value: str) -> int:
@@ -65,9 +88,10 @@ def add_subcommand(subparsers: Any) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     p.add_argument("--minutes", type=_positive, default=3.0, help="belt time (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--task", type=_task, default=1, choices=range(0, 8), metavar="K",
+    p.add_argument("--task", type=_task, default=1, choices=range(0, max(KIND_NAMES) + 1),
+                   metavar="K",
                    help="what the worker removes: 0 (or 'bruise') bruised objects of any kind, "
-                   "1..7 every object of that kind (default 1)")
+                   f"1..{max(KIND_NAMES)} every object of that kind (default 1)")
     p.add_argument("--lighting", action="store_true",
                    help="light drift, flicker and exposure jumps")
     p.add_argument("--speed-changes", action="store_true",
@@ -77,6 +101,34 @@ def add_subcommand(subparsers: Any) -> None:
                    help="cameras skip frames; a few corrupt frames")
     p.add_argument("--worker-error", type=_probability, default=0.01, metavar="E",
                    help="P(worker misses a target); non-targets are taken at E/2 (default 0.01)")
+    p.add_argument("--hands", type=_probability, default=0.0, metavar="P",
+                   help="P(the worker's hands, picking an object, shift and turn a neighbour "
+                   "near it) (default 0)")
+    geo = p.add_argument_group("belt geometry (written into scene.toml; truth in image pixels)")
+    geo.add_argument("--direction", choices=DIRECTIONS, default="+x",
+                     help="image direction of travel, both cameras (default +x)")
+    geo.add_argument("--fps", type=_positive, default=30.0, help="camera rate (default 30)")
+    geo.add_argument("--px-per-cm", type=_positive, default=12.0, help="image scale (default 12)")
+    geo.add_argument("--distance-cm", type=_positive, default=90.0,
+                     help="anterior to posterior view centre along the belt (default 90)")
+    geo.add_argument("--frame-size", type=_frame_size, default=(640, 480), metavar="WxH",
+                     help="image size (default 640x480)")
+    geo.add_argument("--belt-width-cm", type=_positive, default=30.0,
+                     help="belt width; wider than the view fills it (default 30)")
+    geo.add_argument("--speed", type=_positive, default=50.0, metavar="CM_S",
+                     help="nominal belt speed, cm/s (default 50)")
+    look = p.add_argument_group("look (daemon/sim/style.py)")
+    look.add_argument("--style", choices=STYLE_NAMES, default="default",
+                      help="named look, or 'random' with --style-seed. HELD-OUT, never tune on: "
+                      f"{', '.join(HELD_OUT_STYLES)} and random seeds "
+                      f"{HELD_OUT_SEEDS.start}..{HELD_OUT_SEEDS.stop - 1} (default: default)")
+    look.add_argument("--style-seed", type=int, default=None, metavar="N",
+                      help="seed of a random style")
+    look.add_argument("--belt-colour", type=_bgr, default=None, metavar="B,G,R",
+                      help="belt colour (B,G,R 0..255 or #RRGGBB), over the style's")
+    look.add_argument("--truth-edges", action="store_true",
+                      help="truth lists objects while any part is in view (DESIGN.md), not only "
+                      "while their centre is")
     p.set_defaults(func=run)
 
 
@@ -84,7 +136,13 @@ def run(args: argparse.Namespace) -> int:
     opts = SimOptions(minutes=args.minutes, seed=args.seed, task=args.task,
                       lighting=args.lighting, speed_changes=args.speed_changes,
                       touching=args.touching, dropped_frames=args.dropped_frames,
-                      worker_error=args.worker_error)
+                      worker_error=args.worker_error, fps=args.fps, direction=args.direction,
+                      px_per_cm=args.px_per_cm, distance_cm=args.distance_cm,
+                      width=args.frame_size[0], height=args.frame_size[1],
+                      belt_width_cm=args.belt_width_cm, speed_cm_s=args.speed,
+                      style=args.style, style_seed=args.style_seed,
+                      belt_colour=args.belt_colour, truth_edges=args.truth_edges,
+                      hands=args.hands)
     show = sys.stderr.isatty()
     started = time.perf_counter()
 
@@ -118,6 +176,13 @@ def report(out: Path, opts: SimOptions, s: SimSummary) -> str:
     return "\n".join([
         f"simulated {s.belt_seconds:.0f} s of belt into {out}",
         f"  task:      {task_name(opts.task)}, worker error {opts.worker_error:g}",
+        f"  belt:      {opts.direction}, {opts.speed_cm_s:g} cm/s, {opts.px_per_cm:g} px/cm, "
+        f"cameras {opts.distance_cm:g} cm apart, {opts.width}x{opts.height}, "
+        f"belt {opts.belt_width_cm:g} cm wide",
+        f"  style:     {opts.style}" + (f" seed {opts.style_seed}" if opts.style_seed is not None
+                                         else "")
+        + ("  (HELD-OUT: report apart, never tune on)"
+           if is_held_out(opts.style, opts.style_seed) else ""),
         f"  hard:      {', '.join(hard) if hard else 'none'}",
         f"  objects:   {s.objects} ({s.targets} {wanted}), {s.removed} removed, "
         f"{s.nudged} nudged",

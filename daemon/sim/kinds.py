@@ -1,4 +1,10 @@
-"""The seven produce-like kinds (after Fig. 8 of the paper) and their per-instance variation.
+"""The seven produce-like kinds (after Fig. 8 of the paper), five more shapes, and their
+per-instance variation.
+
+Kinds 1..7 are the paper's and the only ones the default style draws. Kinds 8..12 widen the range
+of shapes for other styles: long and tapered (carrot), flat and irregular (leaf), irregular and
+lobed (ginger), large and uniform white (part: a moulded part or a peeled root; the case that a
+background model absorbs), long and straight (courgette).
 
 Each kind is an outline plus a flat albedo, both written in the object's own (u, v) frame, so the
 same instance can be redrawn at another angle (a worker's nudge) with identical texture and shape.
@@ -16,7 +22,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from daemon.sim.bruise import Bruise, apply_bruise, bruise_cover
-from daemon.sim.sprites import Finish, FloatImage, Sprite, finish_sprite, polygon_mask, smooth_noise
+from daemon.sim.sprites import (
+    DEFAULT_SHADING,
+    Finish,
+    FloatImage,
+    Shading,
+    Sprite,
+    canvas_margin,
+    finish_sprite,
+    polygon_mask,
+    smooth_noise,
+)
 
 KIND_NAMES: dict[int, str] = {
     1: "tomato",
@@ -26,10 +42,17 @@ KIND_NAMES: dict[int, str] = {
     5: "plum",
     6: "potato",
     7: "pepper",
+    8: "carrot",
+    9: "leaf",
+    10: "ginger",
+    11: "part",
+    12: "courgette",
 }
-
-# Margin around the outline on the drawing canvas: room for the shadow's offset and blur.
-_CANVAS_MARGIN = 22
+PAPER_KINDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
+# Largest circumscribing radius (cm) of each kind at scale 1.0 over 200 instances (make_shape at
+# 4 px/cm, which adds ~0.1 cm); what geometry needs to keep the worker out of the cameras' sight.
+MAX_RADIUS_CM: dict[int, float] = {1: 3.7, 2: 4.3, 3: 5.6, 4: 5.3, 5: 2.7, 6: 4.2, 7: 4.2,
+                                   8: 7.2, 9: 6.8, 10: 6.1, 11: 6.2, 12: 6.9}
 
 
 @dataclass(frozen=True)
@@ -44,11 +67,12 @@ class Look:
     bruise: Bruise | None = None  # the bruise task's defect; never on a body's shape
 
 
-def random_look(kind: int, rng: np.random.Generator) -> Look:
+def random_look(kind: int, rng: np.random.Generator,
+                scale: tuple[float, float] = (0.9, 1.1)) -> Look:
     tint = rng.normal(1.0, 0.05, 3) * rng.uniform(0.92, 1.08)
     return Look(
         kind=kind,
-        scale=float(rng.uniform(0.9, 1.1)),
+        scale=float(rng.uniform(*scale)),
         angle=float(rng.uniform(0.0, 2.0 * math.pi)),
         tint=(float(tint[0]), float(tint[1]), float(tint[2])),
         seed=int(rng.integers(0, 2**31 - 1)),
@@ -91,12 +115,13 @@ class Shape:
     radius: float
 
 
-def _draw(look: Look, px_per_cm: float) -> tuple[_Frame, FloatImage, _Shape]:
+def _draw(look: Look, px_per_cm: float,
+          shading: Shading = DEFAULT_SHADING) -> tuple[_Frame, FloatImage, _Shape]:
     rng = np.random.default_rng(look.seed)
     shape = _BUILDERS[look.kind](rng, look.scale * px_per_cm)
     outline = shape[0]
     extent = float(np.hypot(outline[:, 0], outline[:, 1]).max())
-    size = 2 * (int(math.ceil(extent)) + _CANVAS_MARGIN) + 1
+    size = 2 * (int(math.ceil(extent)) + canvas_margin(extent, shading)) + 1
     c = size // 2
     cos_a, sin_a = math.cos(look.angle), math.sin(look.angle)
     xs = np.arange(size, dtype=np.float32) - c
@@ -123,16 +148,16 @@ def make_shape(look: Look, px_per_cm: float) -> Shape:
     )
 
 
-def make_sprite(look: Look, px_per_cm: float) -> Sprite:
-    frame, mask, (outline, albedo_fn, finish) = _draw(look, px_per_cm)
+def make_sprite(look: Look, px_per_cm: float, shading: Shading = DEFAULT_SHADING) -> Sprite:
+    frame, mask, (outline, albedo_fn, finish) = _draw(look, px_per_cm, shading)
     albedo = albedo_fn(frame, mask) * np.asarray(look.tint, np.float32)
     albedo = np.clip(albedo, 0, 255).astype(np.float32)
     if look.bruise is None:
-        return finish_sprite(mask, albedo, finish)
+        return finish_sprite(mask, albedo, finish, shading=shading)
     alpha, depth = bruise_cover(look.bruise, outline, mask, frame.u, frame.v)
     # Bruised skin is matte: the highlight mostly goes where the bruise is.
     return finish_sprite(mask, apply_bruise(albedo, alpha, depth), finish,
-                         gloss_map=1.0 - 0.8 * alpha)
+                         gloss_map=1.0 - 0.8 * alpha, shading=shading)
 
 
 def bruise_map(look: Look, px_per_cm: float) -> tuple[FloatImage, FloatImage]:
@@ -363,6 +388,128 @@ def _pepper(rng: np.random.Generator, unit: float) -> _Shape:
     return _radial(outline_r), albedo, Finish(ambient=0.45, gloss=0.6, shininess=40, height=1.1)
 
 
+def _carrot(rng: np.random.Generator, unit: float) -> _Shape:
+    s = np.linspace(0.0, 1.0, 64)
+    # Thick at the crown, tapering to a point: long and thin, a little bent.
+    profile = np.clip(1.0 - s, 0.06, 1.0) ** 0.8 * np.clip(s * 12.0, 0.0, 1.0) ** 0.3
+    profile = np.maximum(profile, 0.08)
+    length = 12.0 * unit * float(rng.uniform(0.85, 1.15))
+    tube = _tube(length, 1.3 * unit, float(rng.uniform(0.0, 0.08)), profile)
+    noise_seed = int(rng.integers(0, 2**31 - 1))
+
+    def albedo(f: _Frame, mask: FloatImage) -> FloatImage:
+        nrng = np.random.default_rng(noise_seed)
+        pos, across = tube.coords(f, mask)
+        img = _colour((30, 110, 230), f.size)
+        rings = smooth_noise(nrng, (f.size, f.size), 0.8)
+        img *= (1 - 0.1 * (np.abs(np.sin(pos * 60.0 + rings)) > 0.93))[..., None]
+        img *= (1 + 0.05 * smooth_noise(nrng, (f.size, f.size), unit))[..., None]
+        return _blend(img, (pos < 0.04).astype(np.float32), (40, 90, 60))  # crown
+
+    return tube.outline(), albedo, Finish(ambient=0.55, gloss=0.12, shininess=12, height=0.6)
+
+
+def _leaf(rng: np.random.Generator, unit: float) -> _Shape:
+    a = 5.0 * unit * float(rng.uniform(0.8, 1.2))
+    b = a * float(rng.uniform(0.45, 0.7))
+    harmonics = [(k, float(rng.normal(0, 0.08 / k ** 0.5)), float(rng.uniform(0, 6.3)))
+                 for k in range(3, 12)]
+    noise_seed = int(rng.integers(0, 2**31 - 1))
+
+    def outline_r(t: NDArray[np.float64]) -> NDArray[np.float64]:
+        wobble = sum(amp * np.cos(k * t + ph) for k, amp, ph in harmonics)
+        return _ellipse_r(a, b, t) * (1 + wobble)
+
+    def albedo(f: _Frame, mask: FloatImage) -> FloatImage:
+        nrng = np.random.default_rng(noise_seed)
+        img = _colour((50, 150, 70), f.size)
+        img *= (1 + 0.1 * smooth_noise(nrng, (f.size, f.size), a / 4))[..., None]
+        midrib = np.exp(-((f.v / (0.04 * a)) ** 2)) * (np.abs(f.u) < 0.95 * a)
+        veins = np.exp(-((np.sin((f.u - 0.6 * np.abs(f.v)) / (0.12 * a) * math.pi) / 0.15) ** 2))
+        img = _blend(img, 0.6 * midrib, (150, 210, 190))
+        return _blend(img, 0.25 * veins, (110, 190, 150))
+
+    # Flat: barely any relief and a short shadow.
+    return _radial(outline_r), albedo, Finish(ambient=0.7, gloss=0.15, shininess=20, height=0.2)
+
+
+def _ginger(rng: np.random.Generator, unit: float) -> _Shape:
+    # A few knobbly lobes fused into one irregular body.
+    n = int(rng.integers(3, 6))
+    lobes = [(0.0, 0.0, 2.2 * unit)]
+    for _ in range(n - 1):
+        px_, py_, pr = lobes[int(rng.integers(0, len(lobes)))]
+        phi = rng.uniform(0, 2 * math.pi)
+        lr_new = float(rng.uniform(1.1, 1.8)) * unit
+        d = (pr + lr_new) * 0.7
+        lobes.append((px_ + d * math.cos(phi), py_ + d * math.sin(phi), lr_new))
+    mx = float(np.mean([lx for lx, _, _ in lobes]))
+    my = float(np.mean([ly for _, ly, _ in lobes]))
+    lobes = [(lx - mx, ly - my, lr) for lx, ly, lr in lobes]
+    theta = np.linspace(0.0, 2.0 * math.pi, 180, endpoint=False)
+    # Outline: the farthest lobe edge in each direction (a star-shaped union of discs).
+    r = np.zeros_like(theta)
+    for lx, ly, lr in lobes:
+        proj = lx * np.cos(theta) + ly * np.sin(theta)
+        perp2 = (lx**2 + ly**2) - proj**2
+        reach = proj + np.sqrt(np.clip(lr**2 - perp2, 0.0, None))
+        r = np.maximum(r, np.where(lr**2 >= perp2, reach, 0.0))
+    r = np.maximum(r, 0.8 * unit)
+    r = np.convolve(np.concatenate([r[-3:], r, r[:3]]), np.ones(7) / 7, mode="valid")
+    noise_seed = int(rng.integers(0, 2**31 - 1))
+
+    def albedo(f: _Frame, mask: FloatImage) -> FloatImage:
+        nrng = np.random.default_rng(noise_seed)
+        img = _colour((120, 170, 200), f.size)
+        img *= (1 + 0.08 * smooth_noise(nrng, (f.size, f.size), unit))[..., None]
+        rings = np.abs(np.sin(f.u / (0.5 * unit) + smooth_noise(nrng, (f.size, f.size), 2.0)))
+        return img * (1 - 0.12 * (rings < 0.12))[..., None]
+
+    return (np.column_stack([r * np.cos(theta), r * np.sin(theta)]), albedo,
+            Finish(ambient=0.6, gloss=0.05, shininess=8, height=0.8))
+
+
+def _part(rng: np.random.Generator, unit: float) -> _Shape:
+    # A large uniform white body: a rounded rectangle or a disc, 8-12 cm across, matte.
+    if rng.random() < 0.5:
+        a = 5.0 * unit * float(rng.uniform(0.9, 1.1))
+        b = a * float(rng.uniform(0.55, 0.8))
+        n = float(rng.uniform(3.0, 5.0))  # superellipse exponent: rounded corners
+
+        def outline_r(t: NDArray[np.float64]) -> NDArray[np.float64]:
+            c, s = np.abs(np.cos(t)), np.abs(np.sin(t))
+            return 1.0 / ((c / a) ** n + (s / b) ** n) ** (1.0 / n)
+    else:
+        rr = 4.2 * unit * float(rng.uniform(0.9, 1.1))
+
+        def outline_r(t: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.full_like(t, rr)
+    white = float(rng.uniform(215, 240))
+
+    def albedo(f: _Frame, mask: FloatImage) -> FloatImage:
+        return _colour((white * 0.98, white, white * 0.99), f.size)
+
+    return _radial(outline_r), albedo, Finish(ambient=0.7, gloss=0.05, shininess=8, height=0.5)
+
+
+def _courgette(rng: np.random.Generator, unit: float) -> _Shape:
+    s = np.linspace(0.0, 1.0, 64)
+    profile = np.sin(np.pi * np.clip(s * 1.02 - 0.01, 0.0, 1.0)) ** 0.25 * (0.85 + 0.15 * s)
+    tube = _tube(12.0 * unit * float(rng.uniform(0.85, 1.1)), 1.6 * unit,
+                 float(rng.uniform(0.0, 0.04)), profile)
+    noise_seed = int(rng.integers(0, 2**31 - 1))
+
+    def albedo(f: _Frame, mask: FloatImage) -> FloatImage:
+        nrng = np.random.default_rng(noise_seed)
+        pos, across = tube.coords(f, mask)
+        img = _colour((40, 110, 50), f.size)
+        speckle = smooth_noise(nrng, (f.size, f.size), 1.2) > 1.5
+        img = _blend(img, speckle * 0.4, (90, 170, 140))
+        return _blend(img, (pos < 0.03).astype(np.float32), (60, 120, 140))
+
+    return tube.outline(), albedo, Finish(ambient=0.55, gloss=0.35, shininess=30, height=0.6)
+
+
 _BUILDERS: dict[int, Callable[[np.random.Generator, float], _Shape]] = {
     1: _tomato,
     2: _orange,
@@ -371,4 +518,9 @@ _BUILDERS: dict[int, Callable[[np.random.Generator, float], _Shape]] = {
     5: _plum,
     6: _potato,
     7: _pepper,
+    8: _carrot,
+    9: _leaf,
+    10: _ginger,
+    11: _part,
+    12: _courgette,
 }

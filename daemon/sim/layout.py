@@ -17,10 +17,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from daemon.sim.geometry import Geometry
-from daemon.sim.kinds import KIND_NAMES, Look, Shape, make_shape, make_sprite, random_look
-from daemon.sim.sprites import Sprite
+from daemon.sim.kinds import PAPER_KINDS, Look, Shape, make_shape, make_sprite, random_look
+from daemon.sim.sprites import DEFAULT_SHADING, Shading, Sprite
+from daemon.sim.style import Produce
 
-RATE_PER_S = 1.2  # objects per second at nominal belt speed
+RATE_PER_S = 1.2  # objects per second at the reference belt speed
+# Spacing is belt distance: RATE_PER_S at this speed, whatever the belt's own speed.
+_REFERENCE_SPEED_CM_S = 50.0
+_REFERENCE_PX_PER_CM = 12.0  # the scale the px constants below were measured at
 TOUCHING_FRACTION = 0.4  # of all objects, in touching mode
 _EDGE_MARGIN_PX = 6  # keep every object (and most of its shadow) fully on the belt
 _CLEARANCE_PX = 15  # minimum gap between separate arrivals, along the belt
@@ -37,9 +41,9 @@ def shape_for(look: Look, px_per_cm: float) -> Shape:
 
 
 @functools.lru_cache(maxsize=96)
-def sprite_for(look: Look, px_per_cm: float) -> Sprite:
+def sprite_for(look: Look, px_per_cm: float, shading: Shading = DEFAULT_SHADING) -> Sprite:
     """Full sprites are big; only the few objects in view at once need to be kept."""
-    return make_sprite(look, px_per_cm)
+    return make_sprite(look, px_per_cm, shading)
 
 
 @dataclass(frozen=True)
@@ -82,19 +86,27 @@ class _Member:
 
 
 def lay_out(geometry: Geometry, travel_end_px: int, rng: np.random.Generator,
-            touching: bool) -> list[Placed]:
+            touching: bool, produce: Produce | None = None) -> list[Placed]:
     """Every object that can reach the anterior view before the belt has travelled travel_end_px."""
     g = geometry
+    prod = produce or Produce()
     # Probability that an arrival is a group of 2-3 (mean 2.5) so that TOUCHING_FRACTION of the
     # objects are in groups: 2.5 q / (1 + 1.5 q) = f.
     f = TOUCHING_FRACTION
     p_group = f / (2.5 - 1.5 * f) if touching else 0.0
     per_slot = 1.0 + 1.5 * p_group
-    slot_spacing_px = per_slot * g.speed_cm_s / RATE_PER_S * g.px_per_cm
-    # Mean belt length taken by consecutive arrivals' bodies (measured over 5-minute layouts);
-    # the random part of the gap makes up the rest of the mean spacing.
-    mean_extent = 170.0 if touching else 98.0
-    mean_gap = max(20.0, slot_spacing_px - mean_extent - _CLEARANCE_PX)
+    slot_spacing_px = per_slot * _REFERENCE_SPEED_CM_S / RATE_PER_S * g.px_per_cm
+    # Mean belt length taken by consecutive arrivals' bodies (measured over 5-minute layouts of
+    # the paper's kinds at 12 px/cm); the random part of the gap makes up the rest of the mean
+    # spacing. Other produce scales both, so large objects are not packed end to end.
+    scale = g.px_per_cm / _REFERENCE_PX_PER_CM
+    mean_extent = (170.0 if touching else 98.0) * g.px_per_cm / _REFERENCE_PX_PER_CM
+    if prod != Produce():
+        size = prod.size_factor()
+        slot_spacing_px *= prod.spacing * size
+        mean_extent *= size
+    clearance = _CLEARANCE_PX * g.px_per_cm / _REFERENCE_PX_PER_CM
+    mean_gap = max(20.0 * scale, slot_spacing_px - mean_extent - clearance)
 
     placed: list[Placed] = []
     view_left = g.view_offset_px("anterior")  # world x of the anterior image's left edge
@@ -103,7 +115,7 @@ def lay_out(geometry: Geometry, travel_end_px: int, rng: np.random.Generator,
     group_id = 0
     while True:
         size = int(rng.integers(2, 4)) if rng.random() < p_group else 1
-        members = _make_slot(size, g, rng)
+        members = _make_slot(size, g, rng, prod)
         xs = [circle(m.look, m.dx, m.dy, g.px_per_cm) for m in members]
         min_x = min(c[0] - c[2] for c in xs)
         max_x = max(c[0] + c[2] for c in xs)
@@ -112,7 +124,7 @@ def lay_out(geometry: Geometry, travel_end_px: int, rng: np.random.Generator,
             # background model settle before anything moves through it.
             u_origin = g.speed_cm_s * g.px_per_cm * 1.0 - view_left + max_x
         else:
-            gap = _CLEARANCE_PX + rng.exponential(mean_gap)
+            gap = clearance + rng.exponential(mean_gap)
             u_origin += max_x - prev_min_x + gap
         if travel_end_px - u_origin + max_x < view_left:
             return placed
@@ -131,27 +143,30 @@ def lay_out(geometry: Geometry, travel_end_px: int, rng: np.random.Generator,
                                  m.dy + shift, gid, spin))
 
 
-def _random_kind(rng: np.random.Generator) -> int:
-    return int(rng.integers(1, len(KIND_NAMES) + 1))
+def _random_look(rng: np.random.Generator, prod: Produce) -> Look:
+    if prod.kinds is None:  # the original draw, kept exactly (recorded clips depend on it)
+        return random_look(int(rng.integers(1, len(PAPER_KINDS) + 1)), rng, prod.scale)
+    return random_look(prod.kinds[int(rng.integers(0, len(prod.kinds)))], rng, prod.scale)
 
 
-def _make_slot(size: int, g: Geometry, rng: np.random.Generator) -> list[_Member]:
+def _make_slot(size: int, g: Geometry, rng: np.random.Generator, prod: Produce) -> list[_Member]:
     """One arrival: a single object, or a group of objects in contact (a few px of overlap)."""
     for _ in range(30):
-        members = [_Member(random_look(_random_kind(rng), rng), 0, 0)]
+        members = [_Member(_random_look(rng, prod), 0, 0)]
         while len(members) < size:
-            new = _attach(members, g, rng)
+            new = _attach(members, g, rng, prod)
             if new is None:
                 break
             members.append(new)
         if len(members) == size and _lateral_room(members, g) is not None:
             return members
-    return [_Member(random_look(_random_kind(rng), rng), 0, 0)]
+    return [_Member(_random_look(rng, prod), 0, 0)]
 
 
-def _attach(members: list[_Member], g: Geometry, rng: np.random.Generator) -> _Member | None:
+def _attach(members: list[_Member], g: Geometry, rng: np.random.Generator,
+            prod: Produce) -> _Member | None:
     ppc = g.px_per_cm
-    look = random_look(_random_kind(rng), rng)
+    look = _random_look(rng, prod)
     for _ in range(10):
         base = members[int(rng.integers(0, len(members)))]
         # Mostly along the belt (produce lines up as it is tipped onto a belt), sometimes beside.

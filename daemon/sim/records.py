@@ -34,12 +34,12 @@ def scene_toml(g: Geometry, fps: float) -> str:
     return (
         "# Written by `vegbot simulate`; nominal settings of the simulated belt.\n"
         "[belt]\n"
-        f"speed_cm_s = {g.speed_cm_s:.1f}\n"
-        'direction = "+x"\n'
+        f"speed_cm_s = {float(g.speed_cm_s)!r}\n"
+        f'direction = "{g.direction}"\n'
         "[cameras]\n"
         f"fps = {float(fps)!r}\n"
-        f"distance_cm = {g.distance_cm:.1f}\n"
-        f"px_per_cm = {g.px_per_cm:.1f}\n"
+        f"distance_cm = {float(g.distance_cm)!r}\n"
+        f"px_per_cm = {float(g.px_per_cm)!r}\n"
         "[cameras.anterior]\n"
         'source = "anterior.mp4"\n'
         f"roi = {roi()}  # belt band, x0 y0 x1 y1 px\n"

@@ -25,12 +25,13 @@ from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.layout import Placed, lay_out
 from daemon.sim.records import Track, scene_toml, write_text_atomic, write_truth
 from daemon.sim.render import CameraRenderer, Scene
+from daemon.sim.style import Style, is_held_out, style_for
 from daemon.sim.surface import BeltStrip
 from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
 from daemon.sim.worker import BRUISE_TASK, Outcome, decide
 
 # Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).
-_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES = 1, 2, 3, 4, 5
+_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES, _HANDS = 1, 2, 3, 4, 5, 6
 _LIGHT = {"anterior": 10, "posterior": 11}
 _FAULTS = {"anterior": 20, "posterior": 21}
 _CAMERA = {"anterior": 30, "posterior": 31}
@@ -47,6 +48,31 @@ class SimOptions:
     dropped_frames: bool = False  # cameras skip ticks now and then; a few corrupt frames
     worker_error: float = 0.01  # P(miss a target); P(remove a non-target) is half that
     fps: float = 30.0
+    # Geometry (DESIGN.md's scene config): written into scene.toml; truth is in image pixels.
+    direction: str = "+x"
+    px_per_cm: float = 12.0
+    distance_cm: float = 90.0
+    width: int = 640
+    height: int = 480
+    belt_width_cm: float = 30.0
+    speed_cm_s: float = 50.0  # nominal belt speed (with speed_changes: varies 0.6-1.4 x this)
+    # Look (style.py): a named style, or "random" with style_seed.
+    style: str = "default"
+    style_seed: int | None = None
+    belt_colour: tuple[float, float, float] | None = None  # BGR; overrides the style's
+    # Truth lists an object while any of its body is in the image (DESIGN.md), not only while
+    # its centre is; off by default so the original clips' truth stays as recorded.
+    truth_edges: bool = False
+    hands: float = 0.0  # P(the hands picking an object move a kept neighbour near it)
+
+    def geometry(self) -> Geometry:
+        return Geometry(width=self.width, height=self.height, px_per_cm=self.px_per_cm,
+                        distance_cm=self.distance_cm, belt_width_cm=self.belt_width_cm,
+                        direction=self.direction, speed_cm_s=self.speed_cm_s)
+
+    def look(self) -> Style:
+        s = style_for(self.style, self.style_seed)
+        return s.with_belt_colour(self.belt_colour) if self.belt_colour is not None else s
 
 
 @dataclass(frozen=True)
@@ -67,13 +93,19 @@ class SimSummary:
 
 def validate(opts: SimOptions) -> None:
     if opts.task != BRUISE_TASK and opts.task not in KIND_NAMES:
-        raise ValueError(f"task must be 0 (bruised objects) or a kind 1..7, got {opts.task}")
+        raise ValueError(f"task must be 0 (bruised objects) or a kind 1..{max(KIND_NAMES)}, "
+                         f"got {opts.task}")
     if not (opts.minutes > 0 and math.isfinite(opts.minutes)):
         raise ValueError(f"minutes must be > 0, got {opts.minutes}")
     if not (opts.fps > 0 and math.isfinite(opts.fps)):
         raise ValueError(f"fps must be > 0, got {opts.fps}")
     if not 0.0 <= opts.worker_error <= 1.0:
         raise ValueError(f"worker_error must be within 0..1, got {opts.worker_error}")
+    if not 0.0 <= opts.hands <= 1.0:
+        raise ValueError(f"hands must be within 0..1, got {opts.hands}")
+    if opts.belt_colour is not None and not all(0 <= c <= 255 for c in opts.belt_colour):
+        raise ValueError(f"belt_colour must be B,G,R within 0..255, got {opts.belt_colour}")
+    opts.geometry().validate(opts.look().max_radius_cm())
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:
@@ -93,19 +125,24 @@ class _Plan:
     faults: dict[str, camfaults.CameraFaults]
 
 
-def plan(opts: SimOptions, geometry: Geometry | None = None) -> _Plan:
+def plan(opts: SimOptions) -> _Plan:
     validate(opts)
-    g = geometry or Geometry()
+    g = opts.geometry()
+    style = opts.look()
     ticks = max(1, round(opts.minutes * 60.0 * opts.fps))
     if opts.speed_changes:
-        belt = varying_belt(ticks, opts.fps, _rng(opts.seed, _SPEED))
+        v = g.speed_cm_s
+        lo, hi = (30.0, 70.0) if v == 50.0 else (0.6 * v, 1.4 * v)
+        belt = varying_belt(ticks, opts.fps, _rng(opts.seed, _SPEED), lo, hi, v)
     else:
         belt = constant_belt(ticks, opts.fps, g.speed_cm_s)
     travel_px = belt.travel_px(g.px_per_cm)
-    objects = lay_out(g, int(travel_px[-1]), _rng(opts.seed, _LAYOUT), opts.touching)
+    objects = lay_out(g, int(travel_px[-1]), _rng(opts.seed, _LAYOUT), opts.touching,
+                      style.produce)
     if opts.task == BRUISE_TASK:
         objects = _bruised(objects, _rng(opts.seed, _BRUISES))
-    outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER))
+    outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER),
+                      opts.hands, _rng(opts.seed, _HANDS))
     gains = {cam: lighting.varying(ticks, opts.fps, _rng(opts.seed, _LIGHT[cam]))
              if opts.lighting else lighting.steady(ticks) for cam in CAMERAS}
     faults = {cam: camfaults.random_faults(ticks, opts.fps, g.height, _rng(opts.seed, _FAULTS[cam]))
@@ -137,8 +174,11 @@ def simulate(out_dir: Path, opts: SimOptions,
     g = p.geometry
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    scene = Scene(g, p.objects, p.outcomes, BeltStrip(g, _rng(opts.seed, _BELT)))
-    renderers = {cam: CameraRenderer(cam, scene, _rng(opts.seed, _CAMERA[cam])) for cam in CAMERAS}
+    style = opts.look()
+    scene = Scene(g, p.objects, p.outcomes, BeltStrip(g, _rng(opts.seed, _BELT), style.belt),
+                  style.shading, style.max_radius_cm())
+    renderers = {cam: CameraRenderer(cam, scene, _rng(opts.seed, _CAMERA[cam]), style,
+                                     opts.truth_edges) for cam in CAMERAS}
     writers = {cam: _writer(out_dir / f"{cam}.mp4", opts.fps, g) for cam in CAMERAS}
     tracks: dict[int, Track] = {}
     frame_ticks: dict[str, list[int]] = {cam: [] for cam in CAMERAS}
@@ -151,7 +191,9 @@ def simulate(out_dir: Path, opts: SimOptions,
                 if not p.faults[cam].written(k):
                     continue
                 frame_no = len(frame_ticks[cam])
-                frame, seen = renderers[cam].render(int(p.travel_px[k]), float(p.gains[cam][k]))
+                moved = float(p.travel_px[k] - p.travel_px[k - 1]) if k else 0.0
+                frame, seen = renderers[cam].render(int(p.travel_px[k]), float(p.gains[cam][k]),
+                                                    moved)
                 bad = p.faults[cam].corrupt.get(k)
                 if bad is not None:
                     frame = renderers[cam].corrupt(frame, bad)
@@ -198,9 +240,10 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
             "bruise_area": round(o.look.bruise.area, 4) if o.look.bruise is not None else None,
             "nudged": out.nudge is not None,
             "nudge_cause": out.nudge.cause if out.nudge is not None else None,
+            **(_nudge_fields(g, o, out) if out.nudge is not None else {}),
             "touching_group": o.group,
             "rolling": o.spin != 0.0,
-            "lateral_cm": round((o.y_px - g.height / 2) / g.px_per_cm, 2),
+            "lateral_cm": round((o.y_px - g.across_px / 2) / g.px_per_cm, 2),
             # When the anchor passes the anterior view centre and the worker (None: after the clip).
             "t_anterior": round(int(np.searchsorted(p.travel_px, o.u_px)) / opts.fps, 3),
             "t_worker": round(worker_tick / opts.fps, 3) if worker_tick < p.belt.ticks else None,
@@ -222,7 +265,28 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
         },
         "gain": {cam: [round(float(v), 4) for v in p.gains[cam]] for cam in CAMERAS}
         if opts.lighting else None,
+        "style": {"name": opts.style, "seed": opts.style_seed,
+                  "held_out": is_held_out(opts.style, opts.style_seed)},
+        "geometry": {"direction": g.direction, "px_per_cm": g.px_per_cm,
+                     "distance_cm": g.distance_cm, "width": g.width, "height": g.height,
+                     "belt_width_cm": g.belt_width_cm, "roi": list(g.roi),
+                     "speed_cm_s": g.speed_cm_s},
+        "notes": "frames entries are [frame, cx, cy, radius] in image pixels of that camera; "
+                 "centre and radius of the object's body's circumscribing circle (shadow "
+                 "excluded); listed while the centre is in the image"
+                 + (", or any of the body is" if opts.truth_edges else "")
+                 + ". nudge_dx_cm/nudge_dy_cm: image-axis shift at the worker; nudge_turn_deg: "
+                 "turn, clockwise on screen.",
     }
+
+
+def _nudge_fields(g: Geometry, o: Placed, out: Outcome) -> dict[str, float]:
+    assert out.nudge is not None
+    dx, dy = g.vector_to_image(out.nudge.dx, out.nudge.dy)
+    # Canvas angles grow clockwise on screen (y down); a mirrored view turns the other way.
+    turn = math.degrees(out.nudge.look.angle - o.look.angle) * (-1 if g.mirrored else 1)
+    return {"nudge_dx_cm": round(dx / g.px_per_cm, 2), "nudge_dy_cm": round(dy / g.px_per_cm, 2),
+            "nudge_turn_deg": round(turn, 1)}
 
 
 def _summary(opts: SimOptions, p: _Plan, truth: dict[str, Any],

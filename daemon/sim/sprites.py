@@ -7,6 +7,7 @@ cheap blend of precomputed arrays.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -14,13 +15,53 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatImage = NDArray[np.float32]
+Triple = tuple[float, float, float]
 
-# Light comes from the upper left and above, the same for every object and both cameras, so
-# shading and shadows are consistent across the scene (shadows always fall down and right).
-_LIGHT = np.array([-0.45, -0.55, 1.0], dtype=np.float32)
-_LIGHT /= np.linalg.norm(_LIGHT)
-_HALF = _LIGHT + np.array([0.0, 0.0, 1.0], dtype=np.float32)
-_HALF /= np.linalg.norm(_HALF)
+
+@dataclass(frozen=True)
+class Shading:
+    """How sprites are lit; part of the sprite cache key, so keep it small and hashable."""
+
+    light: Triple = (-0.45, -0.55, 1.0)  # direction towards the light, canvas axes
+    model: str = "dome"  # dome (Lambert + Blinn), wrap (softer terminator), flat (little relief)
+    ambient_shift: float = 0.0  # added to each kind's ambient term
+    gloss_scale: float = 1.0
+    shadow_dir: tuple[float, float] = (0.8, 1.0)  # canvas direction the shadow falls in
+    shadow_length: float = 1.0
+    shadow_softness: float = 1.0  # < 1: hard edge; > 1: soft, spread
+    shadow_opacity: float = 0.45
+
+
+# In the default style light comes from the upper left and above, the same for every object and
+# both cameras, so shading and shadows are consistent across the scene (shadows fall down and
+# right); a style may put the light anywhere, and shadows then fall away from it.
+DEFAULT_SHADING = Shading()
+_WRAP = 0.5  # "wrap" shading: light reaches this far past the terminator (soft, diffuse look)
+_FLAT_RELIEF = 0.3  # "flat" shading: bodies keep this fraction of their dome's slope
+
+
+def _light_vectors(shading: Shading) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    light = np.array(shading.light, dtype=np.float32)
+    light /= np.linalg.norm(light)
+    half = light + np.array([0.0, 0.0, 1.0], dtype=np.float32)
+    half /= np.linalg.norm(half)
+    return light, half
+
+
+def shadow_offset(half: float, finish_height: float, shading: Shading) -> float:
+    return float(2.0 + 0.12 * half * finish_height) * shading.shadow_length
+
+
+def shadow_sigma(half: float, shading: Shading) -> float:
+    return (1.5 + 0.08 * half) * shading.shadow_softness
+
+
+def canvas_margin(extent: float, shading: Shading) -> int:
+    """Room around an outline of this extent for its shadow's offset and blur."""
+    if shading == DEFAULT_SHADING:
+        return 22
+    reach = shadow_offset(extent, 1.2, shading) * max(map(abs, shading.shadow_dir))
+    return int(math.ceil(max(22.0, 4.0 + reach + 3.0 * shadow_sigma(extent, shading))))
 
 
 @dataclass(frozen=True)
@@ -65,9 +106,11 @@ def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], sigma: float)
 
 
 def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish,
-                  gloss_map: FloatImage | None = None) -> Sprite:
+                  gloss_map: FloatImage | None = None,
+                  shading: Shading = DEFAULT_SHADING) -> Sprite:
     """Shade a flat albedo as a dome, add gloss (scaled per pixel by gloss_map, if given) and a
     shadow, and crop to the visible pixels."""
+    light, half_vec = _light_vectors(shading)
     solid = mask > 0.5
     dist = cv2.distanceTransform(solid.astype(np.uint8), cv2.DIST_L2, 5)
     half = max(float(dist.max()), 1.0)
@@ -76,12 +119,21 @@ def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish,
     d = np.clip(dist / half, 0.0, 1.0)
     height = np.sqrt(np.clip(1.0 - (1.0 - d) ** 2, 0.0, 1.0)) * half * finish.height
     height = cv2.GaussianBlur(height.astype(np.float32), (0, 0), 1.0)
+    if shading.model == "flat":
+        height = height * np.float32(_FLAT_RELIEF)
     gy, gx = np.gradient(height)
     normal = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    lambert = np.clip(normal @ _LIGHT, 0.0, 1.0)
-    shade = finish.ambient + (1.0 - finish.ambient) * lambert
-    spec = finish.gloss * np.clip(normal @ _HALF, 0.0, 1.0) ** finish.shininess
+    if shading.model == "wrap":
+        lambert = np.clip((normal @ light + _WRAP) / (1.0 + _WRAP), 0.0, 1.0)
+    else:
+        lambert = np.clip(normal @ light, 0.0, 1.0)
+    ambient = finish.ambient
+    if shading.ambient_shift:
+        ambient = float(np.clip(ambient + shading.ambient_shift, 0.0, 0.95))
+    shade = ambient + (1.0 - ambient) * lambert
+    gloss = finish.gloss * shading.gloss_scale if shading.gloss_scale != 1.0 else finish.gloss
+    spec = gloss * np.clip(normal @ half_vec, 0.0, 1.0) ** finish.shininess
     if gloss_map is not None:
         spec = spec * gloss_map
     colour = albedo * shade[..., None] + 255.0 * spec[..., None]
@@ -89,11 +141,12 @@ def finish_sprite(mask: FloatImage, albedo: FloatImage, finish: Finish,
 
     # The shadow falls away from the light, further for taller objects; it is drawn black with
     # partial alpha so it darkens whatever belt texture lies under it.
-    offset = float(2.0 + 0.12 * half * finish.height)
-    m = np.array([[1, 0, offset * 0.8], [0, 1, offset]], np.float32)
+    offset = shadow_offset(half, finish.height, shading)
+    sdx, sdy = shading.shadow_dir
+    m = np.array([[1, 0, offset * sdx], [0, 1, offset * sdy]], np.float32)
     size = mask.shape[0]
     shadow = cv2.warpAffine(mask, m, (size, size))
-    shadow = cv2.GaussianBlur(shadow, (0, 0), 1.5 + 0.08 * half) * 0.45
+    shadow = cv2.GaussianBlur(shadow, (0, 0), shadow_sigma(half, shading)) * shading.shadow_opacity
     alpha = mask + shadow * (1.0 - mask)
     premul = colour * mask[..., None] + 0.5  # the paste truncates to uint8
 

@@ -41,12 +41,12 @@ def constant_belt(ticks: int, fps: float, speed_cm_s: float) -> BeltTimeline:
 
 
 def varying_belt(ticks: int, fps: float, rng: np.random.Generator,
-                 lo: float = 30.0, hi: float = 70.0) -> BeltTimeline:
+                 lo: float = 30.0, hi: float = 70.0, start: float = 50.0) -> BeltTimeline:
     """Piecewise speed between lo and hi with ramps, plus 2-4 full stops per 5 minutes."""
     t = np.arange(ticks) / fps
     duration = ticks / fps
     # Knots of a piecewise-linear speed curve: hold a speed for a while, then ramp to the next.
-    knots_t, knots_v = [0.0], [50.0]
+    knots_t, knots_v = [0.0], [start]
     while knots_t[-1] < duration:
         # The first change comes early so that short clips see the speed vary too.
         hold = rng.uniform(1.0, 5.0) if len(knots_t) == 1 else rng.uniform(4.0, 15.0)

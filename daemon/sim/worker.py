@@ -1,6 +1,11 @@
 """The human in the picking area: removes the task's kind (or, in the bruise task, bruised
 produce), errs sometimes, and nudges produce.
 
+Three ways a kept object moves: a hand brushes it in passing ("nudge", NUDGE_RATE of kept
+objects, 0.3-1.5 radii), a touching neighbour was picked ("jostle"), and, when `hands` > 0, the
+hands picking an object move a kept neighbour near it ("hands": with probability `hands`, shifted
+0.5-1.5 radii and turned by 10-45 degrees), as the issue's real footage shows.
+
 Decisions are made for every object up front (from its own random stream), and take effect when
 the object passes the worker's position between the two views; neither camera sees the act.
 """
@@ -12,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daemon.sim.geometry import Geometry
+from daemon.sim.geometry import NUDGE_MAX_CM, Geometry
 from daemon.sim.kinds import Look, rotated
 from daemon.sim.layout import Placed, circle
 
@@ -20,14 +25,16 @@ BRUISE_TASK = 0  # the task number that means "remove bruised objects, of any ki
 NUDGE_RATE = 0.03  # of kept objects, moved by the worker's hand in passing
 JOSTLE_RATE = 0.3  # a touching neighbour of a removed object is disturbed
 _EDGE_MARGIN_PX = 6
+_HANDS_NEAR_CM = 6.0  # a kept object this close (rim to rim) to a picked one may be moved
 
 
 @dataclass(frozen=True)
 class Nudge:
-    dx: int  # anchor shift, image axes (x downstream)
+    dx: int  # anchor shift, canvas axes (x downstream)
     dy: int
     look: Look  # possibly rotated
-    cause: str  # "nudge" (hand brushed it) or "jostle" (a touching neighbour was picked)
+    cause: str  # "nudge" (hand brushed it), "jostle" (a touching neighbour was picked) or
+    # "hands" (moved by the hands picking a neighbour)
 
 
 @dataclass(frozen=True)
@@ -44,7 +51,8 @@ def is_target(look: Look, task: int) -> bool:
 
 
 def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geometry,
-           rng: np.random.Generator) -> dict[int, Outcome]:
+           rng: np.random.Generator, hands: float = 0.0,
+           hands_rng: np.random.Generator | None = None) -> dict[int, Outcome]:
     removed: dict[int, bool] = {}
     for o in objects:
         target = is_target(o.look, task)
@@ -59,13 +67,18 @@ def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geom
         if o.group is not None:
             by_group.setdefault(o.group, []).append(o)
 
+    near_pick = _near_picks(objects, removed, geometry) if hands > 0 else set()
+    hrng = hands_rng if hands_rng is not None else np.random.default_rng(0)
     outcomes: dict[int, Outcome] = {}
     for o in objects:
         nudge = None
         if not removed[o.id]:
             mates = by_group.get(o.group, []) if o.group is not None else []
             lost_mate = any(removed[m.id] for m in mates if m.id != o.id)
-            if lost_mate and rng.random() < JOSTLE_RATE:
+            if o.id in near_pick and hrng.random() < hands:
+                nudge = _try_nudge(o, "hands", (0.5, 1.5), mates, where, geometry, hrng,
+                                   turn=(math.radians(10), math.radians(45)))
+            elif lost_mate and rng.random() < JOSTLE_RATE:
                 nudge = _try_nudge(o, "jostle", (0.2, 0.6), mates, where, geometry, rng)
             elif rng.random() < NUDGE_RATE:
                 nudge = _try_nudge(o, "nudge", (0.3, 1.5), mates, where, geometry, rng)
@@ -75,6 +88,20 @@ def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geom
     return outcomes
 
 
+def _near_picks(objects: list[Placed], removed: dict[int, bool], g: Geometry) -> set[int]:
+    """Kept objects within reach of the hands that pick a neighbour."""
+    picked = [_circle(o, o.look, 0, 0, g) for o in objects if removed[o.id]]
+    near = _HANDS_NEAR_CM * g.px_per_cm
+    out = set()
+    for o in objects:
+        if removed[o.id]:
+            continue
+        cx, cy, r = _circle(o, o.look, 0, 0, g)
+        if any(math.hypot(cx - px, cy - py) < r + pr + near for px, py, pr in picked):
+            out.add(o.id)
+    return out
+
+
 def _circle(o: Placed, look: Look, dx: int, dy: int, g: Geometry) -> tuple[float, float, float]:
     # Belt frame: x = -u (downstream positive), so positions of different objects compare directly.
     return circle(look, -o.u_px + dx, o.y_px + dy, g.px_per_cm)
@@ -82,13 +109,18 @@ def _circle(o: Placed, look: Look, dx: int, dy: int, g: Geometry) -> tuple[float
 
 def _try_nudge(o: Placed, cause: str, reach: tuple[float, float], mates: list[Placed],
                where: dict[int, tuple[float, float, float]], g: Geometry,
-               rng: np.random.Generator) -> Nudge | None:
+               rng: np.random.Generator,
+               turn: tuple[float, float] | None = None) -> Nudge | None:
     _, _, r = where[o.id]
     old = where[o.id]
     for _ in range(8):
-        dist = rng.uniform(*reach) * r
+        # Never further than NUDGE_MAX_CM (geometry keeps that much travel out of sight).
+        dist = min(rng.uniform(*reach) * r, NUDGE_MAX_CM * g.px_per_cm)
         phi = rng.uniform(0, 2 * math.pi)
-        look = rotated(o.look, rng.uniform(-0.7, 0.7)) if rng.random() < 0.5 else o.look
+        if turn is not None:  # the hands always turn what they move
+            look = rotated(o.look, rng.uniform(*turn) * rng.choice([-1.0, 1.0]))
+        else:
+            look = rotated(o.look, rng.uniform(-0.7, 0.7)) if rng.random() < 0.5 else o.look
         dx, dy = round(dist * math.cos(phi)), round(dist * math.sin(phi))
         cx, cy, cr = _circle(o, look, dx, dy, g)
         if not (g.belt_y0 + _EDGE_MARGIN_PX + cr <= cy <= g.belt_y1 - _EDGE_MARGIN_PX - cr):

@@ -70,8 +70,8 @@ class ObserveConfig:
     settle_s: float = 0.3  # wait past the posterior exit before calling a label
     # A posterior object this far in chromaticity (b, g, r) / (b + g + r) is another object,
     # however close. Chromaticity ignores brightness, so exposure, the light and the belt's own
-    # brightness do not move it; one object across the two views differs by <= 0.04 on our
-    # simulator and the foreign clip, kinds of other colours by 0.2 and more.
+    # brightness do not move it; one object across the two views differs by <= 0.06 on our
+    # simulator (dark and light belts) and the foreign clip, kinds of other colours by >= 0.2.
     chroma_tolerance: float = 0.1
 
 

@@ -135,6 +135,8 @@ class Pipeline:
                 self.detections[name] += len(update.detections)
                 last = self._last_anterior if name == "anterior" else self._last_posterior
                 self._finished(update.finished, *last)
+        # Every posterior track is finished now: no verdict has to wait for one to settle.
+        self.observer.settle_cm = 0.0
         events += self.observer.update(*self._last_posterior)
         self.observer.finish()
         events += self._learn()

@@ -23,7 +23,7 @@ from daemon.sim.scenario import SimOptions, simulate
 LIGHT = (200.0, 205.0, 210.0)  # BGR: a light grey belt
 DARK = (55.0, 55.0, 60.0)
 
-# (direction, fps, px_per_cm, distance_cm, belt colour or None for the style's own)
+# (direction, fps, px_per_cm, distance_cm, belt colour or None for the style's own[, frame size])
 REPORTED = ("-x", 25.0, 7.0, 120.0, LIGHT)
 REPORTED_FRAME = (576, 432)  # our simulator keeps the worker out of 640 px views 120 cm apart
 MATRIX = [
@@ -31,7 +31,7 @@ MATRIX = [
     ("+y", 15.0, 5.0, 150.0, None),
     ("-y", 60.0, 15.0, 65.0, LIGHT),
     ("+x", 60.0, 10.0, 100.0, DARK),
-    ("-x", 15.0, 15.0, 60.0, DARK),
+    ("-x", 15.0, 15.0, 60.0, DARK, (416, 320)),  # views short enough for cameras 60 cm apart
     ("+y", 25.0, 8.0, 120.0, LIGHT),
     ("-y", 30.0, 5.0, 150.0, DARK),
     ("-x", 30.0, 12.0, 90.0, LIGHT),
@@ -40,7 +40,8 @@ SECONDS = 15.0
 
 
 def _labels(tmp: Path, case: tuple, seed: int, frame=(640, 480), roi=True) -> LabelScore:
-    direction, fps, ppc, dist, colour = case
+    direction, fps, ppc, dist, colour = case[:5]
+    frame = case[5] if len(case) > 5 else frame
     opts = SimOptions(minutes=SECONDS / 60, seed=seed, task=1, worker_error=0.0, fps=fps,
                       direction=direction, px_per_cm=ppc, distance_cm=dist, belt_colour=colour,
                       width=frame[0], height=frame[1], truth_edges=True)

@@ -29,6 +29,8 @@ class CameraConfig:
     source: str
     # Polygon in full-resolution pixels; None watches the whole image.
     roi: tuple[Point, ...] | None = None
+    # A recording's capture stamps, one per frame (daemon.sources.stamps); None: index / fps.
+    timestamps: str | None = None
 
 
 @dataclass(frozen=True)
@@ -66,8 +68,11 @@ class ObserveConfig:
     tolerance: float = 1.0  # d, in circumscribing-circle radii (the paper: 1 radius)
     moved_tolerance: float = 2.5  # a leftover posterior object this close was moved, not removed
     settle_s: float = 0.3  # wait past the posterior exit before calling a label
-    # A posterior object this far in mean colour (BGR, 0..441) is another object, however close.
-    colour_tolerance: float = 60.0
+    # A posterior object this far in chromaticity (b, g, r) / (b + g + r) is another object,
+    # however close. Chromaticity ignores brightness, so exposure, the light and the belt's own
+    # brightness do not move it; one object across the two views differs by <= 0.06 on our
+    # simulator (dark and light belts) and the foreign clip, kinds of other colours by >= 0.2.
+    chroma_tolerance: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -153,6 +158,11 @@ class Config:
             return source
         p = Path(source)
         return str(p if p.is_absolute() else self.path.parent / p)
+
+    def timestamps_of(self, camera: str) -> str | None:
+        """The camera's timestamps file, resolved like its source; None when it has none."""
+        stamps = getattr(self.cameras, camera).timestamps
+        return None if stamps is None else self.resolve_source(stamps)
 
 
 def load_config(path: str | Path) -> Config:
@@ -262,8 +272,11 @@ def _camera(t: Table, name: str) -> CameraConfig:
     if not source:
         raise ConfigError(f"{t.key('source')}: must not be empty")
     roi = parse_roi(t.raw("roi", None), t.key("roi"))
+    stamps = t.raw("timestamps", None)
+    if stamps is not None and (not isinstance(stamps, str) or not stamps):
+        raise ConfigError(f"{t.key('timestamps')}: {stamps!r} is not a file name")
     t.check_unused()
-    return CameraConfig(name=name, source=source, roi=roi)
+    return CameraConfig(name=name, source=source, roi=roi, timestamps=stamps)
 
 
 def parse_roi(value: Any, key: str) -> tuple[Point, ...] | None:
@@ -333,8 +346,8 @@ def _observe(t: Table) -> ObserveConfig:
         tolerance=t.getfloat("tolerance", d.tolerance, above=0.0, maxval=20.0),
         moved_tolerance=t.getfloat("moved_tolerance", d.moved_tolerance, minval=0.0, maxval=50.0),
         settle_s=t.getfloat("settle_s", d.settle_s, minval=0.0, maxval=60.0),
-        colour_tolerance=t.getfloat(
-            "colour_tolerance", d.colour_tolerance, above=0.0, maxval=442.0
+        chroma_tolerance=t.getfloat(
+            "chroma_tolerance", d.chroma_tolerance, above=0.0, maxval=1.5
         ),
     )
     t.check_unused()

@@ -48,13 +48,15 @@ class AuditError(VegbotError):
     exit_code = EX_IOERR
 
 
-def open_live_source(source: str, fps: float, camera: str = "") -> FrameSource:
+def open_live_source(
+    source: str, fps: float, camera: str = "", timestamps: str | None = None
+) -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
     reopened by its stable name if it is lost; otherwise recorded footage played at its real
     rate."""
     if source.startswith("/dev/") or source.isdigit():
         return ReopeningCamera(source, fps, camera=camera)
-    return PacedFileSource(source, fps)
+    return PacedFileSource(source, fps, timestamps)
 
 
 @dataclass
@@ -302,7 +304,9 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     try:
         for name in CAMERAS:
             path = cfg.resolve_source(getattr(cfg.cameras, name).source)
-            sources[name] = open_live_source(path, cfg.cameras.fps, name)
+            sources[name] = open_live_source(
+                path, cfg.cameras.fps, name, cfg.timestamps_of(name)
+            )
     except BaseException:
         for src in sources.values():
             src.close()

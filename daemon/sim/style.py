@@ -172,7 +172,7 @@ def _green_pvc() -> Style:
                         shadow_length=0.5, shadow_softness=3.0, shadow_opacity=0.35),
         camera=CameraLook(vignette=0.3, noise_sigma=5.0, white_balance=(1.05, 1.0, 0.9),
                           exposure=1.1, motion_blur=0.6, jpeg_quality=45, gamma=0.9),
-        produce=Produce(kinds=_ALL_SHAPES, scale=(0.7, 1.3)),
+        produce=Produce(kinds=_ALL_SHAPES, scale=(0.7, 1.05)),
     )
 
 

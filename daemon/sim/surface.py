@@ -152,13 +152,15 @@ def _paint_marks(img: NDArray[np.float32], px_per_cm: float, b: BeltLook,
     """Painted marks (lines across, bars, arrows, dots), worn at the edges, in absolute colour."""
     h, w = img.shape[:2]
     colours = b.mark_colours or ((235.0, 235.0, 235.0),)
+    span = min(w, int(12 * px_per_cm + 0.4 * h) + 8)  # the largest mark fits in this window
     for _ in range(b.marks):
-        canvas = np.zeros((h, w), np.float32)
-        x = int(rng.integers(0, w))
+        canvas = np.zeros((h, span), np.float32)
+        x0 = int(rng.integers(0, w))  # window start on the loop; marks wrap with it
+        x = 4
         kind = int(rng.integers(0, 4))
         if kind == 0:  # a line across the belt, 0.5-2 cm wide
             width = max(2, round(rng.uniform(0.5, 2.0) * px_per_cm))
-            skew = rng.uniform(-0.2, 0.2) * h
+            skew = rng.uniform(0.0, 0.2) * h
             pts = np.array([[x, 0], [x + width, 0], [x + width + skew, h], [x + skew, h]])
             cv2.fillPoly(canvas, [pts.astype(np.int32)], 1.0, cv2.LINE_AA)
         elif kind == 1:  # a bar, 3-10 cm by 1-3 cm
@@ -167,20 +169,24 @@ def _paint_marks(img: NDArray[np.float32], px_per_cm: float, b: BeltLook,
             y = int(rng.integers(0, max(1, h - bh)))
             cv2.rectangle(canvas, (x, y), (x + bw, y + bh), 1.0, -1)
         elif kind == 2:  # an arrow head pointing along the belt
-            s = rng.uniform(2, 5) * px_per_cm
-            y = rng.uniform(s, max(s + 1, h - s))
-            pts = np.array([[x, y - s], [x + 1.5 * s, y], [x, y + s]])
+            sz = rng.uniform(2, 5) * px_per_cm
+            y = rng.uniform(sz, max(sz + 1, h - sz))
+            pts = np.array([[x, y - sz], [x + 1.5 * sz, y], [x, y + sz]])
             cv2.fillPoly(canvas, [pts.astype(np.int32)], 1.0, cv2.LINE_AA)
         else:  # a round dot or a worn patch of paint
             r = round(rng.uniform(0.8, 3) * px_per_cm)
             y = int(rng.integers(r, max(r + 1, h - r)))
-            cv2.circle(canvas, (x, y), r, 1.0, -1, cv2.LINE_AA)
+            cv2.circle(canvas, (x + r, y), r, 1.0, -1, cv2.LINE_AA)
         canvas = np.asarray(cv2.GaussianBlur(canvas, (0, 0), 0.8), np.float32)
-        wear = np.clip(1.0 - 0.5 * np.abs(_periodic_noise(rng, h, w, 2.0)), 0.0, 1.0)
+        wear_noise = rng.standard_normal((h, span)).astype(np.float32)
+        wear_noise = np.asarray(cv2.GaussianBlur(wear_noise, (0, 0), 0.4 * px_per_cm), np.float32)
+        wear_noise /= np.float32(max(float(wear_noise.std()), 1e-6))
+        # Paint wears in patches (scuffed by produce), not in speckles.
+        wear = np.clip(1.0 - 0.35 * np.clip(wear_noise - 0.3, 0.0, None), 0.2, 1.0)
         a = (canvas * wear * b.mark_strength)[..., None]
         colour = np.asarray(colours[int(rng.integers(0, len(colours)))], np.float32)
-        img *= 1.0 - a
-        img += a * colour
+        cols = (x0 + np.arange(span)) % w
+        img[:, cols] = img[:, cols] * (1.0 - a) + a * colour
 
 
 def surroundings(geometry: Geometry, rng: np.random.Generator,

@@ -21,16 +21,12 @@ from numpy.typing import NDArray
 CAMERAS: tuple[str, str] = ("anterior", "posterior")
 DIRECTIONS: tuple[str, ...] = ("+x", "-x", "+y", "-y")
 
-# The worker's hand moves an object by up to 1.5 of its radii, never more than this.
+# The worker's hand moves an object by up to 1.5 of its radii, never more than this, and never
+# so far that a camera could see it (worker.py caps each nudge by `worker_gap_cm`).
 NUDGE_MAX_CM = 9.5
 # Largest object radius of the paper's kinds at their largest scale (kinds.MAX_RADIUS_CM x 1.1).
 PAPER_MAX_RADIUS_CM = 6.2
-
-
-def worker_clearance_cm(max_radius_cm: float) -> float:
-    """Belt travel between a view's edge and the worker so that neither camera sees a removal
-    or a nudge happen: the largest object's radius plus its largest nudge."""
-    return max_radius_cm + min(1.5 * max_radius_cm, NUDGE_MAX_CM) + 0.5
+_SIGHT_MARGIN_CM = 0.5
 
 
 @dataclass(frozen=True)
@@ -84,6 +80,16 @@ class Geometry:
     @property
     def half_view_cm(self) -> float:
         return self.along_px / 2 / self.px_per_cm
+
+    @property
+    def worker_gap_cm(self) -> float:
+        """Belt travel from the worker to the nearer view's edge."""
+        return min(self.worker_at_cm, self.distance_cm - self.worker_at_cm) - self.half_view_cm
+
+    def nudge_limit_px(self, radius_px: float) -> float:
+        """How far an object of this radius may be moved at the worker and stay out of sight."""
+        room = (self.worker_gap_cm - _SIGHT_MARGIN_CM) * self.px_per_cm - radius_px
+        return max(0.0, min(NUDGE_MAX_CM * self.px_per_cm, room))
 
     def view_offset_px(self, camera: str) -> int:
         """World x (px) of the camera canvas' column 0."""
@@ -142,9 +148,8 @@ class Geometry:
         if self.belt_y1 - self.belt_y0 < 8 * self.px_per_cm:
             raise ValueError(f"belt_width_cm {self.belt_width_cm:g} leaves "
                              f"{self.belt_y1 - self.belt_y0} px of belt in view; need >= 8 cm")
-        gap = min(self.worker_at_cm, self.distance_cm - self.worker_at_cm) - self.half_view_cm
-        clearance = worker_clearance_cm(max_radius_cm)
-        if gap < clearance:
+        clearance = max_radius_cm + 2 * _SIGHT_MARGIN_CM  # a removal happens out of sight
+        if self.worker_gap_cm < clearance:
             need = 2 * (self.half_view_cm + clearance)
             raise ValueError(
                 f"distance_cm {self.distance_cm:g} is too short for views "

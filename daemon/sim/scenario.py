@@ -22,7 +22,7 @@ from daemon.sim import lighting
 from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
-from daemon.sim.layout import Placed, lay_out
+from daemon.sim.layout import Placed, circle, lay_out
 from daemon.sim.records import Track, scene_toml, write_text_atomic, write_truth
 from daemon.sim.render import CameraRenderer, Scene
 from daemon.sim.style import Style, is_held_out, style_for
@@ -275,14 +275,17 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
                  "centre and radius of the object's body's circumscribing circle (shadow "
                  "excluded); listed while the centre is in the image"
                  + (", or any of the body is" if opts.truth_edges else "")
-                 + ". nudge_dx_cm/nudge_dy_cm: image-axis shift at the worker; nudge_turn_deg: "
-                 "turn, clockwise on screen.",
+                 + ". nudge_dx_cm/nudge_dy_cm: image-axis shift of the centre at the worker; "
+                 "nudge_turn_deg: turn, clockwise on screen.",
     }
 
 
 def _nudge_fields(g: Geometry, o: Placed, out: Outcome) -> dict[str, float]:
     assert out.nudge is not None
-    dx, dy = g.vector_to_image(out.nudge.dx, out.nudge.dy)
+    # The shift of the body's centre (not of its anchor: a turn moves the centre too).
+    bx, by, _ = circle(o.look, 0, 0, g.px_per_cm)
+    ax, ay, _ = circle(out.nudge.look, out.nudge.dx, out.nudge.dy, g.px_per_cm)
+    dx, dy = g.vector_to_image(ax - bx, ay - by)
     # Canvas angles grow clockwise on screen (y down); a mirrored view turns the other way.
     turn = math.degrees(out.nudge.look.angle - o.look.angle) * (-1 if g.mirrored else 1)
     return {"nudge_dx_cm": round(dx / g.px_per_cm, 2), "nudge_dy_cm": round(dy / g.px_per_cm, 2),

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daemon.sim.geometry import NUDGE_MAX_CM, Geometry
+from daemon.sim.geometry import Geometry
 from daemon.sim.kinds import Look, rotated
 from daemon.sim.layout import Placed, circle
 
@@ -114,8 +114,8 @@ def _try_nudge(o: Placed, cause: str, reach: tuple[float, float], mates: list[Pl
     _, _, r = where[o.id]
     old = where[o.id]
     for _ in range(8):
-        # Never further than NUDGE_MAX_CM (geometry keeps that much travel out of sight).
-        dist = min(rng.uniform(*reach) * r, NUDGE_MAX_CM * g.px_per_cm)
+        # Never so far that a camera could see the object move (nor beyond NUDGE_MAX_CM).
+        dist = min(rng.uniform(*reach) * r, g.nudge_limit_px(r))
         phi = rng.uniform(0, 2 * math.pi)
         if turn is not None:  # the hands always turn what they move
             look = rotated(o.look, rng.uniform(*turn) * rng.choice([-1.0, 1.0]))

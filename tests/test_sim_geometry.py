@@ -107,12 +107,12 @@ def test_fps_sets_the_frame_count_and_the_step_per_frame(tmp_path):
 
 def test_slow_belt_at_90_fps(tmp_path):
     out, truth, scene = _clip(tmp_path, "slow", style="slow-large", fps=90.0, speed_cm_s=7.0,
-                              seconds=4.0, truth_edges=True)
+                              seconds=4.0, truth_edges=True, task=11)
     assert scene["cameras"]["fps"] == 90.0 and scene["belt"]["speed_cm_s"] == 7.0
     assert truth["ticks"] == 360
     rows = np.array(max((o["frames"]["anterior"] for o in truth["objects"]), key=len))
     assert np.median(np.diff(rows[:, 1])) == pytest.approx(7.0 * 12.0 / 90.0, abs=0.1)
-    assert {o["kind_name"] for o in truth["objects"]} == {"part"}
+    assert {o["kind_name"] for o in truth["objects"]} <= {"part", "cucumber", "potato"}
 
 
 def test_distance_sets_when_objects_reach_the_posterior_view(tmp_path):
@@ -154,8 +154,8 @@ ROUND = {"tomato", "orange", "plum", "potato", "pepper", "part"}
 @pytest.mark.parametrize("kw", [
     dict(direction="-y"),
     dict(direction="+y", style="marked-light"),
-    dict(direction="-x", style="slow-large", speed_cm_s=25.0),
-    dict(style="random", style_seed=3, px_per_cm=9.0, distance_cm=110.0),
+    dict(direction="-x", style="slow-large", speed_cm_s=25.0, task=11),
+    dict(style="random", style_seed=3, px_per_cm=9.0, distance_cm=110.0, task=1),
 ], ids=["-y", "+y marked-light", "-x slow-large", "random 3"])
 def test_truth_centres_lie_on_the_rendered_objects(tmp_path, kw):
     out, truth, scene = _clip(tmp_path, "c", seconds=2.5, **kw)

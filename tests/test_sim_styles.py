@@ -62,9 +62,12 @@ def test_the_style_does_not_change_when_or_where_produce_arrives():
 
 
 def test_slow_large_puts_large_white_parts_on_a_dark_belt():
-    p = plan(SimOptions(minutes=1.0, seed=2, style="slow-large", fps=90.0, speed_cm_s=7.0))
-    assert p.objects and {o.look.kind for o in p.objects} == {11}
-    radii = [make_shape(o.look, 12.0).radius / 12.0 for o in p.objects]
+    p = plan(SimOptions(minutes=3.0, seed=2, style="slow-large", fps=90.0, speed_cm_s=7.0,
+                        task=11))
+    kinds = [o.look.kind for o in p.objects]
+    # White parts are the commonest kind (3 in 5 draws), among cucumbers and potatoes.
+    assert set(kinds) == {11, 4, 6} and kinds.count(11) > max(kinds.count(4), kinds.count(6))
+    radii = [make_shape(o.look, 12.0).radius / 12.0 for o in p.objects if o.look.kind == 11]
     assert min(radii) > 3.5  # large: 7 cm across and more
     belt = style_for("slow-large").belt
     assert sum(belt.colour) / 3 < 50  # dark
@@ -128,6 +131,13 @@ def test_default_style_draws_only_the_paper_kinds():
     other = lay_out(G, 300 * 50 * 12, np.random.default_rng(0), touching=False,
                     produce=style_for("white-fabric").produce)
     assert {o.look.kind for o in other} - set(PAPER_KINDS)
+
+
+def test_a_task_the_style_cannot_show_is_refused():
+    with pytest.raises(ValueError, match="task 1 .tomato.: style 'slow-large' puts no such"):
+        plan(SimOptions(minutes=0.1, style="slow-large"))
+    assert style_for("slow-large").default_task() == 4
+    assert DEFAULT.default_task() == 1
 
 
 def test_unknown_texture_is_refused():

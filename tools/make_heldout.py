@@ -117,7 +117,9 @@ def clips(seconds: float, seed: int, which: str) -> list[tuple[str, str, SimOpti
         if which not in ("all", set_name):
             continue
         for name, kw in table.items():
-            out.append((set_name, name, replace(base, **kw)))  # type: ignore[arg-type]
+            opts = replace(base, **kw)  # type: ignore[arg-type]
+            # A task the style's produce can show (random styles draw a few kinds only).
+            out.append((set_name, name, replace(opts, task=opts.look().default_task())))
     return out
 
 

@@ -11,7 +11,13 @@ from typing import Any
 from daemon.sim.geometry import DIRECTIONS
 from daemon.sim.kinds import KIND_NAMES
 from daemon.sim.scenario import SimOptions, SimSummary, simulate
-from daemon.sim.style import HELD_OUT_SEEDS, HELD_OUT_STYLES, STYLE_NAMES, is_held_out
+from daemon.sim.style import (
+    HELD_OUT_SEEDS,
+    HELD_OUT_STYLES,
+    STYLE_NAMES,
+    is_held_out,
+    style_for,
+)
 from daemon.sim.worker import BRUISE_TASK
 
 EX_USAGE = 64
@@ -88,10 +94,11 @@ def add_subcommand(subparsers: Any) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     p.add_argument("--minutes", type=_positive, default=3.0, help="belt time (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--task", type=_task, default=1, choices=range(0, max(KIND_NAMES) + 1),
+    p.add_argument("--task", type=_task, default=None, choices=range(0, max(KIND_NAMES) + 1),
                    metavar="K",
                    help="what the worker removes: 0 (or 'bruise') bruised objects of any kind, "
-                   f"1..{max(KIND_NAMES)} every object of that kind (default 1)")
+                   f"1..{max(KIND_NAMES)} every object of that kind (default 1, or the style's "
+                   "first kind where it draws no kind 1)")
     p.add_argument("--lighting", action="store_true",
                    help="light drift, flicker and exposure jumps")
     p.add_argument("--speed-changes", action="store_true",
@@ -133,7 +140,14 @@ def add_subcommand(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    opts = SimOptions(minutes=args.minutes, seed=args.seed, task=args.task,
+    task = args.task
+    if task is None:
+        try:
+            task = style_for(args.style, args.style_seed).default_task()
+        except ValueError as e:
+            print(f"vegbot simulate: {e}", file=sys.stderr)
+            return EX_USAGE
+    opts = SimOptions(minutes=args.minutes, seed=args.seed, task=task,
                       lighting=args.lighting, speed_changes=args.speed_changes,
                       touching=args.touching, dropped_frames=args.dropped_frames,
                       worker_error=args.worker_error, fps=args.fps, direction=args.direction,

@@ -105,7 +105,12 @@ def validate(opts: SimOptions) -> None:
         raise ValueError(f"hands must be within 0..1, got {opts.hands}")
     if opts.belt_colour is not None and not all(0 <= c <= 255 for c in opts.belt_colour):
         raise ValueError(f"belt_colour must be B,G,R within 0..255, got {opts.belt_colour}")
-    opts.geometry().validate(opts.look().max_radius_cm())
+    look = opts.look()
+    if opts.task != BRUISE_TASK and opts.task not in look.kinds():
+        names = ", ".join(f"{k} {KIND_NAMES[k]}" for k in look.kinds())
+        raise ValueError(f"task {opts.task} ({KIND_NAMES[opts.task]}): style {opts.style!r} puts "
+                         f"no such objects on the belt; it draws {names}")
+    opts.geometry().validate(look.max_radius_cm())
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:

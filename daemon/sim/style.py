@@ -98,6 +98,15 @@ class Style:
         kinds = self.produce.kinds or PAPER_KINDS
         return max(MAX_RADIUS_CM[k] for k in kinds) * self.produce.scale[1]
 
+    def kinds(self) -> tuple[int, ...]:
+        """The kinds this style puts on the belt, each once, in order."""
+        return tuple(sorted(set(self.produce.kinds or PAPER_KINDS)))
+
+    def default_task(self) -> int:
+        """Kind 1 where the style draws it (the original default), else its first kind."""
+        kinds = self.kinds()
+        return 1 if 1 in kinds else kinds[0]
+
     def with_belt_colour(self, bgr: Triple) -> Style:
         return replace(self, belt=replace(self.belt, colour=bgr))
 
@@ -140,7 +149,8 @@ def _slow_large() -> Style:
         shading=Shading(light=(0.2, -0.5, 1.0), model="wrap", shadow_dir=(-0.3, 1.0),
                         shadow_length=0.8, shadow_softness=2.0, shadow_opacity=0.5),
         camera=CameraLook(vignette=0.1, noise_sigma=2.5, motion_blur=0.3),
-        produce=Produce(kinds=(11,), scale=(0.85, 1.15), spacing=1.3),
+        # Mostly white parts (3 in 5), among cucumbers and potatoes.
+        produce=Produce(kinds=(11, 11, 11, 4, 6), scale=(0.85, 1.15), spacing=1.3),
     )
 
 

@@ -16,7 +16,7 @@ from daemon.config import load_config
 from daemon.evaluate.score import score
 from daemon.evaluate.truth import Truth, TruthObject, load_truth
 from daemon.sim.bruise import AREA_RANGE, Bruise
-from daemon.sim.kinds import KIND_NAMES, bruise_map, make_sprite, random_look, rotated
+from daemon.sim.kinds import KIND_NAMES, PAPER_KINDS, bruise_map, make_sprite, random_look, rotated
 from daemon.sim.scenario import SimOptions, SimSummary, plan, simulate
 from daemon.vision.detect import Detector
 
@@ -74,7 +74,7 @@ def test_about_one_in_seven_objects_is_bruised_with_areas_spread_over_3_to_10_pe
     assert abs(areas.mean() - 0.065) < 0.006  # uniform over the range
     assert (areas < 0.045).any() and (areas > 0.085).any()
     # Every kind gets bruised; the worker's targets are exactly the bruised objects.
-    assert {o.look.kind for o in p.objects if o.look.bruise is not None} == set(KIND_NAMES)
+    assert {o.look.kind for o in p.objects if o.look.bruise is not None} == set(PAPER_KINDS)
     assert all(p.outcomes[o.id].target == (o.look.bruise is not None) for o in p.objects)
 
 
@@ -85,8 +85,8 @@ def test_other_tasks_have_no_bruises_and_the_same_belt():
     # The bruises come from their own stream: the same produce arrives in the same places.
     assert [replace(o, look=replace(o.look, bruise=None)) for o in bruised.objects] == \
         kind_task.objects
-    with pytest.raises(ValueError, match="0 .bruised objects. or a kind 1..7"):
-        plan(SimOptions(task=8))
+    with pytest.raises(ValueError, match="0 .bruised objects. or a kind 1..12"):
+        plan(SimOptions(task=13))
 
 
 def _on_sprite(canvas: np.ndarray, sprite) -> np.ndarray:

@@ -156,7 +156,12 @@ def main(argv: list[str] | None = None) -> int:
         index.append({"set": set_name, "name": name, "folder": str(folder), "held_out": held,
                       "options": asdict(opts), "command": command(folder, opts)})
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "index.json").write_text(json.dumps(index, indent=1) + "\n")
+    path = args.out / "index.json"
+    # Runs of other sets into the same folder add to its index; a clip made again replaces its row.
+    done = {(c["set"], c["name"]) for c in index}
+    old = json.loads(path.read_text()) if path.exists() else []
+    index = [c for c in old if (c["set"], c["name"]) not in done] + index
+    path.write_text(json.dumps(index, indent=1) + "\n")
     return 0
 
 

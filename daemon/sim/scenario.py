@@ -22,7 +22,7 @@ from daemon.sim import lighting
 from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
-from daemon.sim.layout import Placed, lay_out
+from daemon.sim.layout import Placed, circle, lay_out
 from daemon.sim.records import Track, scene_toml, stamps_name, write_text_atomic, write_truth
 from daemon.sim.render import CameraRenderer, Scene
 from daemon.sim.style import Style, is_held_out, style_for
@@ -106,7 +106,12 @@ def validate(opts: SimOptions) -> None:
         raise ValueError(f"hands must be within 0..1, got {opts.hands}")
     if opts.belt_colour is not None and not all(0 <= c <= 255 for c in opts.belt_colour):
         raise ValueError(f"belt_colour must be B,G,R within 0..255, got {opts.belt_colour}")
-    opts.geometry().validate(opts.look().max_radius_cm())
+    look = opts.look()
+    if opts.task != BRUISE_TASK and opts.task not in look.kinds():
+        names = ", ".join(f"{k} {KIND_NAMES[k]}" for k in look.kinds())
+        raise ValueError(f"task {opts.task} ({KIND_NAMES[opts.task]}): style {opts.style!r} puts "
+                         f"no such objects on the belt; it draws {names}")
+    opts.geometry().validate(look.max_radius_cm())
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:
@@ -284,14 +289,17 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
                  "centre and radius of the object's body's circumscribing circle (shadow "
                  "excluded); listed while the centre is in the image"
                  + (", or any of the body is" if opts.truth_edges else "")
-                 + ". nudge_dx_cm/nudge_dy_cm: image-axis shift at the worker; nudge_turn_deg: "
-                 "turn, clockwise on screen.",
+                 + ". nudge_dx_cm/nudge_dy_cm: image-axis shift of the centre at the worker; "
+                 "nudge_turn_deg: turn, clockwise on screen.",
     }
 
 
 def _nudge_fields(g: Geometry, o: Placed, out: Outcome) -> dict[str, float]:
     assert out.nudge is not None
-    dx, dy = g.vector_to_image(out.nudge.dx, out.nudge.dy)
+    # The shift of the body's centre (not of its anchor: a turn moves the centre too).
+    bx, by, _ = circle(o.look, 0, 0, g.px_per_cm)
+    ax, ay, _ = circle(out.nudge.look, out.nudge.dx, out.nudge.dy, g.px_per_cm)
+    dx, dy = g.vector_to_image(ax - bx, ay - by)
     # Canvas angles grow clockwise on screen (y down); a mirrored view turns the other way.
     turn = math.degrees(out.nudge.look.angle - o.look.angle) * (-1 if g.mirrored else 1)
     return {"nudge_dx_cm": round(dx / g.px_per_cm, 2), "nudge_dy_cm": round(dy / g.px_per_cm, 2),

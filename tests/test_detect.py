@@ -76,15 +76,16 @@ def test_exposure_jump_is_not_foreground():
     assert without.detect(brighter) != []
 
 
-def test_black_and_noise_frames_are_rejected_and_counted():
+def test_a_busy_frame_is_never_refused():
+    # Frames that are no picture are the sources' to reject (tests/test_integrity.py); the
+    # detector takes every frame, however much in it changed.
     det = Detector(DetectConfig(), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
-    noise = np.random.default_rng(1).integers(0, 255, bg.shape, dtype=np.uint8)
-    assert det.detect(np.zeros_like(bg)) is None
-    assert det.detect(noise) is None
-    assert det.stats.rejected == 2
-    assert det.detect(disc(bg, 300, 240, 40)) is not None
+    crowded = bg
+    for k in range(24):
+        crowded = disc(crowded, 40 + 80 * (k % 8), 80 + 140 * (k // 8), 34, (30, 60 + 8 * k, 200))
+    assert len(det.detect(crowded, learn=False)) == 24
 
 
 def test_touching_discs_are_split_but_a_banana_is_not():

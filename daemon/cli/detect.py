@@ -49,7 +49,7 @@ class DetectSummary:
 
     def lines(self) -> list[str]:
         return [
-            f"frames      {self.frames} ({self.corrupt} undecodable, {self.rejected} rejected)",
+            f"frames      {self.frames} ({self.corrupt} undecodable, {self.rejected} no picture)",
             f"tracks      {self.tracks} objects ({self.detections} detections; "
             f"{self.noise_tracks} short-lived blobs and {self.intrusions} never "
             "seen whole (hands, arms) ignored)",
@@ -118,7 +118,7 @@ def run_detect(
     return DetectSummary(
         frames=frames,
         corrupt=source.stats.corrupt,
-        rejected=detector.stats.rejected if detector else 0,
+        rejected=source.stats.rejected,
         tracks=len(ids),
         detections=detections,
         noise_tracks=tracker.noise_tracks if tracker else 0,

@@ -50,7 +50,7 @@ class LearningSummary:
 class ReplaySummary:
     frames: dict[str, int]
     corrupt: dict[str, int]  # undecodable frames skipped by the source
-    rejected: dict[str, int]  # decoded frames the detector refused (black, noise, torn)
+    rejected: dict[str, int]  # decoded frames that are no picture (flat, torn, garbled), skipped
     lost: dict[str, int]  # frames missing from the recording, as the belt's motion shows
     objects: dict[str, int]  # detection events per camera
     tracks: dict[str, int]
@@ -77,7 +77,7 @@ class ReplaySummary:
             f"({self.belt_time_s:.1f} s of belt)",
             f"speed         {self.fps:.0f} frames/s both cameras together, {rt:.1f}x real time",
             f"dropped       {self.corrupt[a]}/{self.corrupt[p]} undecodable, "
-            f"{self.rejected[a]}/{self.rejected[p]} rejected as corrupt, "
+            f"{self.rejected[a]}/{self.rejected[p]} rejected (flat, torn, garbled), "
             f"{self.lost[a]}/{self.lost[p]} missing (anterior/posterior)",
             f"objects       {self.tracks[a]} anterior tracks, {self.tracks[p]} posterior tracks "
             f"({self.objects[a]}/{self.objects[p]} detections), {self.splits} touching splits",
@@ -178,9 +178,7 @@ def _replay(
     return ReplaySummary(
         frames=dict(pipe.frames),
         corrupt={n: sources[n].stats.corrupt for n in CAMERAS},
-        rejected={
-            n: pipe.cameras[n].detector.stats.rejected if n in pipe.cameras else 0 for n in CAMERAS
-        },
+        rejected={n: sources[n].stats.rejected for n in CAMERAS},
         lost={n: pipe.skipped.get(n, 0) for n in CAMERAS},
         objects=dict(pipe.detections),
         tracks=dict(pipe.track_counts),

@@ -1,9 +1,10 @@
 """Frame sources: a V4L2 camera, a video file, an image folder — one interface, one clock.
 
 Files and folders are stamped from the frame index and the scene's fps, so a replay is
-deterministic; a live camera is stamped from time.monotonic() at grab. Unreadable frames are
-counted and skipped; only a source that cannot be opened at all, or a camera that stops
-answering, is an error."""
+deterministic; a live camera is stamped from time.monotonic() at grab. Unreadable frames, and
+decoded frames that are no picture (daemon.sources.integrity: flat, torn, garbled), are counted
+and skipped; their index is kept, so the clock does not move. Only a source that cannot be opened
+at all, or a camera that stops answering, is an error."""
 
 from __future__ import annotations
 
@@ -13,13 +14,14 @@ import queue
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from daemon.errors import SourceError
+from daemon.sources.integrity import FrameCheck
 
 log = logging.getLogger("vegbot.source")
 
@@ -37,6 +39,22 @@ class Frame:
 class SourceStats:
     delivered: int = 0
     corrupt: int = 0  # frames that could not be decoded, skipped
+    # decoded frames that are no picture, skipped, by defect (daemon.sources.integrity.DEFECTS)
+    rejected_by: dict[str, int] = field(default_factory=dict)
+    check: FrameCheck = field(default_factory=FrameCheck, repr=False, compare=False)
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.rejected_by.values())
+
+    def accept(self, image: np.ndarray) -> bool:
+        """Counts the frame as delivered, or as rejected under its defect."""
+        defect = self.check.defect(image)
+        if defect is None:
+            self.delivered += 1
+            return True
+        self.rejected_by[defect] = self.rejected_by.get(defect, 0) + 1
+        return False
 
 
 class FrameSource:
@@ -87,14 +105,16 @@ class VideoFileSource(FrameSource):
         index = 0
         failures = 0
         if self._first is not None:
-            yield self._deliver(index, self._first)
+            if self.stats.accept(self._first):
+                yield Frame(index, index / self.fps, self._first)
             self._first = None
             index += 1
         while True:
             ok, image = self._cap.read()
             if ok and image is not None:
                 failures = 0
-                yield self._deliver(index, image)
+                if self.stats.accept(image):
+                    yield Frame(index, index / self.fps, image)
                 index += 1
                 continue
             if self.frame_count > 0 and index >= self.frame_count:
@@ -105,10 +125,6 @@ class VideoFileSource(FrameSource):
             if failures >= self.MAX_CONSECUTIVE_FAILURES:
                 log.warning("%s: stream ends early at frame %d (truncated?)", self.name, index)
                 return
-
-    def _deliver(self, index: int, image: np.ndarray) -> Frame:
-        self.stats.delivered += 1
-        return Frame(index, index / self.fps, image)
 
     def describe(self) -> str:
         w, h = self.size
@@ -139,8 +155,8 @@ class ImageFolderSource(FrameSource):
                 self.stats.corrupt += 1
                 log.warning("%s: unreadable image, skipped", f)
                 continue
-            self.stats.delivered += 1
-            yield Frame(index, index / self.fps, image)
+            if self.stats.accept(image):
+                yield Frame(index, index / self.fps, image)
 
     def describe(self) -> str:
         return f"{self.name}: {len(self.files)} images at {self.fps:g} fps"
@@ -186,8 +202,8 @@ class V4L2Source(FrameSource):
                     raise SourceError(f"{self.name}: camera stopped delivering frames (unplugged?)")
                 continue
             failures = 0
-            self.stats.delivered += 1
-            yield Frame(index, t, image)
+            if self.stats.accept(image):
+                yield Frame(index, t, image)
             index += 1
 
     def describe(self) -> str:

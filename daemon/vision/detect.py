@@ -12,7 +12,15 @@ import cv2
 import numpy as np
 
 from daemon.config import DetectConfig, Point
+from daemon.vision.belt_model import BeltModel
+from daemon.vision.exposure import ExposureGain
 from daemon.vision.split import split_blob
+
+# An object stands out of the belt by this much, in the median over its blob: in BGR distance
+# (a camera's noise and compression stay well below it), and in units of the belt's own spread
+# at those pixels (seams, stains and grain travelling with the belt are that spread).
+MIN_CONTRAST = 18.0
+MIN_CONTRAST_SPREADS = 3.0
 
 
 @dataclass(frozen=True)
@@ -49,33 +57,12 @@ class Blob:
 @dataclass
 class DetectStats:
     frames: int = 0
-    rejected: int = 0  # frames that looked corrupt (black, noise, torn) and were skipped
     blobs: int = 0
+    faint: int = 0  # blobs dropped as no more than the belt's own marks (stains, seams, grain)
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
-@dataclass
-class _Exposure:
-    """Per-frame gain that holds the belt's median brightness at its first value, so that drift,
-    flicker and exposure jumps do not look like foreground."""
-
-    reference: float | None = None
-
-    def gain(self, median: float) -> float:
-        if self.reference is None:
-            self.reference = max(median, 1.0)
-        return min(4.0, max(0.25, self.reference / max(median, 1.0)))
-
-
 class Detector:
-    # A frame whose mean change against the last good one is this large is a torn, black or
-    # noise frame; this many in a row means the scene really changed, and it is accepted.
-    CORRUPT_MEAN_DIFF = 45.0
-    CORRUPT_RUN_ACCEPT = 6
-    # Produce covers a minority of the belt; a frame that is mostly foreground is noise or a
-    # torn frame, not objects.
-    CORRUPT_FOREGROUND = 0.6
-
     def __init__(
         self,
         cfg: DetectConfig,
@@ -99,15 +86,15 @@ class Detector:
         # A blob reaching outside this eroded mask touches the ROI border: it may be clipped.
         self.inner_mask = _erode(self.roi_mask, (3, 3))
         self._sample = self.roi_mask[::4, ::4] > 0
-        self._roi_area = cv2.countNonZero(self.roi_mask)
         self.min_area_small = cfg.min_area_cm2 * (px_per_cm**2) * self._sx * self._sy
         self.min_radius_small = 0.7 * px_per_cm * self._sx  # no produce is thinner than 1.4 cm
         self._open = _kernel(cfg.open_px * self._sx)
         self._close = _kernel(cfg.close_px * self._sx)
-        self._exposure = _Exposure()
+        self._exposure = ExposureGain()
+        self.belt = BeltModel((max(4, self.small_size[1] // 2), max(4, self.small_size[0] // 2)))
         self._colour_scale = 1.0
-        self._last_grey: np.ndarray | None = None
-        self._suspect_run = 0
+        self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
+        self._spread: np.ndarray = self._dist
         self.stats = DetectStats()
 
     def _roi_mask(self, roi: tuple[Point, ...] | None) -> np.ndarray:
@@ -119,54 +106,56 @@ class Detector:
         cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
         return mask
 
-    def detect(self, image: np.ndarray, learn: bool = True) -> list[Blob] | None:
-        """Blobs in one frame, or None when the frame is rejected as corrupt. With learn=False
-        (the belt is stopped) the background model is left as it is."""
+    def detect(self, image: np.ndarray, learn: bool = True) -> list[Blob]:
+        """Blobs in one frame. With learn=False (the belt is stopped) the background model is
+        left as it is. Frames that are no picture never get here: the sources reject them
+        (daemon.sources.integrity), and a busy frame is never refused."""
         self.stats.frames += 1
         if image.shape[1] != self.width or image.shape[0] != self.height:
             image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
         small = cv2.resize(image, self.small_size, interpolation=cv2.INTER_AREA)
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
-        belt_median = max(1.0, float(np.median(grey[::4, ::4][self._sample])))
+        sample = grey[::4, ::4][self._sample]
+        belt_median = max(1.0, float(np.median(sample)))
         self._colour_scale = 128.0 / belt_median
         if self.cfg.normalize_brightness:
-            gain = self._exposure.gain(belt_median)
+            gain = self._exposure.gain(sample)
             self._colour_scale /= gain
             if abs(gain - 1.0) > 0.01:
                 small = cv2.convertScaleAbs(small, alpha=gain)
                 grey = cv2.convertScaleAbs(grey, alpha=gain)
-        if self._is_corrupt(grey):
-            self.stats.rejected += 1
-            return None
         fg = self.mog.apply(small, learningRate=-1 if learn else 0)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
         mask = cv2.bitwise_and(mask, self.roi_mask)
-        if cv2.countNonZero(mask) > self.CORRUPT_FOREGROUND * self._roi_area:
-            self.stats.rejected += 1
-            return None
         if self._open is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
         if self._close is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
-        blobs = self._blobs(mask, small)
+        coarse = self.belt.coarse(small)
+        dist = self.belt.distance(coarse)
+        ready = self.belt.frames > 1
+        if ready:
+            size = self.small_size
+            self._dist = cv2.resize(dist, size, interpolation=cv2.INTER_NEAREST)
+            self._spread = cv2.resize(self.belt.spread(), size, interpolation=cv2.INTER_NEAREST)
+        blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
+        if learn:
+            h, w = self.belt.shape
+            objects = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA)
+            self.belt.learn(coarse, dist, objects)
         return blobs
 
-    def _is_corrupt(self, grey: np.ndarray) -> bool:
-        sample = grey[::4, ::4]
-        if self._last_grey is None:
-            self._last_grey = sample
-            return False
-        diff = float(cv2.absdiff(sample, self._last_grey)[self._sample].mean())
-        if diff > self.CORRUPT_MEAN_DIFF and self._suspect_run < self.CORRUPT_RUN_ACCEPT:
-            self._suspect_run += 1
-            return True
-        self._suspect_run = 0
-        self._last_grey = sample
-        return False
+    def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
+        """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""
+        ph, pw = part.shape
+        inside = part > 0
+        d = float(np.median(self._dist[y : y + ph, x : x + pw][inside]))
+        spread = float(np.median(self._spread[y : y + ph, x : x + pw][inside]))
+        return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
 
-    def _blobs(self, mask: np.ndarray, small: np.ndarray) -> list[Blob]:
+    def _blobs(self, mask: np.ndarray, small: np.ndarray, ready: bool) -> list[Blob]:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         blobs: list[Blob] = []
         for i in range(1, n):
@@ -174,6 +163,9 @@ class Detector:
             if area < self.min_area_small:
                 continue
             piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
+            if ready and not self._stands_out(piece, x, y):
+                self.stats.faint += 1
+                continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):
                 blob = self._blob(part, x, y, small[y : y + h, x : x + w])
                 if blob is not None:

@@ -115,3 +115,22 @@ def test_real_touching_blobs(case):
     parts = split_blob(mask, MIN_RADIUS, lab)
     assert len(parts) == expected
     assert int(sum(p.sum() for p in parts)) == int(mask.sum())  # every pixel goes somewhere
+
+
+SINGLE = Path(__file__).parent / "data" / "single"
+# Real blobs of single bananas and cucumbers from footage rendered outside this project (see the
+# README there), at 10 px/cm and half scale.
+SINGLES = sorted(p.name.split(".")[0] for p in SINGLE.glob("*.mask.png"))
+
+
+@pytest.mark.parametrize("case", SINGLES)
+def test_single_elongated_and_curved_objects_are_never_split(case):
+    mask = (cv2.imread(str(SINGLE / f"{case}.1.mask.png"), cv2.IMREAD_GRAYSCALE) > 0).astype(
+        np.uint8
+    )
+    lab = cv2.cvtColor(cv2.imread(str(SINGLE / f"{case}.1.bgr.png")), cv2.COLOR_BGR2LAB)
+    assert len(split_blob(mask, 0.7 * 10.0 * 0.5, lab)) == 1
+
+
+def test_the_single_object_footage_is_all_there():
+    assert len(SINGLES) >= 19 and {c.split("_")[0] for c in SINGLES} == {"banana", "cucumber"}

@@ -11,8 +11,9 @@ one whose inside looks the same frame after frame, is not learned into the belt 
 mixture model of a static scene, MOG2, takes it in within a few seconds). Under an object the
 model still learns, slowly, so that a lasting change of the scene is taken in at last.
 
-It runs on a coarse grid (every other pixel of the detector's image): blob contrast is a median
-over many pixels, and the grid costs a quarter of the full one."""
+It runs on a coarse grid (every other pixel of the detector's image, so grid pixel (i, j) is image
+pixel (2i, 2j)): blob contrast is a median over many pixels, and the grid costs a quarter of the
+full one."""
 
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ RATE_UNDER_OBJECT = RATE / 20
 # A pixel's own spread is floored at sensor noise plus compression (grey levels, BGR distance),
 # so a belt that was even for a while does not make noise look like an object.
 MIN_SPREAD = 4.0
+_SUM_CHANNELS = np.ones((1, 3), np.float32)
 
 
 class BeltModel:
@@ -36,16 +38,18 @@ class BeltModel:
         self.frames = 0
 
     def coarse(self, image: np.ndarray) -> np.ndarray:
-        """The detector's image on this model's grid."""
+        """The detector's image (or mask) on this model's grid: every other pixel. Aliasing does
+        no harm here: what is asked of the model is medians over blobs and averages over time."""
         h, w = self.shape
-        return cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(image[: 2 * h : 2, : 2 * w : 2])
 
     def distance(self, coarse: np.ndarray) -> np.ndarray:
         """BGR distance of each grid pixel from the belt's mean there (float32 h x w)."""
         if self.mean is None:
             return np.zeros(self.shape, np.float32)
-        d = coarse.astype(np.float32) - self.mean
-        return np.sqrt((d * d).sum(axis=2))
+        d = cv2.subtract(coarse.astype(np.float32), self.mean)
+        squared = cv2.transform(cv2.multiply(d, d), _SUM_CHANNELS)
+        return np.asarray(cv2.sqrt(squared), np.float32).reshape(self.shape)
 
     def spread(self) -> np.ndarray:
         """The belt's own variation at each grid pixel, as a BGR distance (float32 h x w)."""
@@ -63,6 +67,9 @@ class BeltModel:
             return
         # The first frames learn fast (a running mean), so the model is usable within a second.
         fast = max(RATE, 1.0 / self.frames)
-        rate = np.where(objects > 0, RATE_UNDER_OBJECT, fast).astype(np.float32)
-        self.mean += rate[..., None] * (frame - self.mean)
-        self.var += rate * (distance * distance - self.var)
+        under = (objects > 0).astype(np.uint8)
+        belt = 1 - under
+        squared = cv2.multiply(distance, distance)
+        for rate, where in ((fast, belt), (RATE_UNDER_OBJECT, under)):
+            cv2.accumulateWeighted(frame, self.mean, rate, mask=where)
+            cv2.accumulateWeighted(squared, self.var, rate, mask=where)

@@ -91,7 +91,7 @@ class Detector:
         self._open = _kernel(cfg.open_px * self._sx)
         self._close = _kernel(cfg.close_px * self._sx)
         self._exposure = ExposureGain()
-        self.belt = BeltModel((max(4, self.small_size[1] // 2), max(4, self.small_size[0] // 2)))
+        self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
         self._spread: np.ndarray = self._dist
@@ -136,23 +136,22 @@ class Detector:
         dist = self.belt.distance(coarse)
         ready = self.belt.frames > 1
         if ready:
-            size = self.small_size
-            self._dist = cv2.resize(dist, size, interpolation=cv2.INTER_NEAREST)
-            self._spread = cv2.resize(self.belt.spread(), size, interpolation=cv2.INTER_NEAREST)
+            self._dist = dist
+            self._spread = self.belt.spread()
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
-            h, w = self.belt.shape
-            objects = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA)
-            self.belt.learn(coarse, dist, objects)
+            self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
 
     def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
         """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""
-        ph, pw = part.shape
-        inside = part > 0
-        d = float(np.median(self._dist[y : y + ph, x : x + pw][inside]))
-        spread = float(np.median(self._spread[y : y + ph, x : x + pw][inside]))
+        ys, xs = np.nonzero(part)
+        # The belt model's grid is every other pixel of the detector's image.
+        gy = (ys + y) // 2
+        gx = (xs + x) // 2
+        d = float(np.median(self._dist[gy, gx]))
+        spread = float(np.median(self._spread[gy, gx]))
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
 
     def _blobs(self, mask: np.ndarray, small: np.ndarray, ready: bool) -> list[Blob]:

@@ -19,7 +19,8 @@ point. A cut between two pieces is kept where any of three things says they are 
   too, but with no notch beside it.
 
 A banana has seeds along its ridge, but every cut across it ends on its convex outer side, its
-cores and pieces are the same yellow and its ridge is evenly lit, so it stays whole. Where the
+cores and pieces are the same yellow and its ridge is evenly lit, so it stays whole; its tapered
+tip, greener and darker, is a core too thin to be judged by colour or rims (TIP_CORE). Where the
 seeds find nothing to cut, a thin object lying along a round one (no core of its own in the
 distance transform) is cut off between two deep concavities of the outline, if both pieces come
 out clearly more convex."""
@@ -38,6 +39,13 @@ CORE_FRACTION = 0.8  # a core is the disc of this fraction of its seed's inscrib
 # the two rims of objects pressed together (measured: 0.2 and 0.25 work alike, 0.15 over-splits).
 VALLEY_SPLIT = 0.2
 NOTCH_FLOOR_PX = 2.5  # the jaggies of a low-resolution outline reach one or two pixels
+# Hue and rims (the tests without a notch on each side) judge between two cores; a core barely
+# above the thinnest seed there is (min_radius_px) is where an elongated object tapers, the tip
+# of a banana or the stalk end of a cucumber, darker and greener than its body. Such a core must
+# show notches on both sides to count as an object of its own. (Measured: the tips that cut
+# single bananas on foreign footage were 1.03 x the floor; the thinnest object split by hue or
+# rims in our touching footage, 1.5 x.)
+TIP_CORE = 1.25
 
 
 def split_blob(
@@ -57,7 +65,7 @@ def split_blob(
     if len(seeds) < 2:
         return _split_at_defects(mask, min_radius_px)
     labels = _assign(mask, dist, seeds)
-    groups = _merge_weak_cuts(labels, seeds, notch_ratio, lab)
+    groups = _merge_weak_cuts(labels, seeds, notch_ratio, lab, TIP_CORE * min_radius_px)
     if len(groups) < 2:
         return _split_at_defects(mask, min_radius_px)
     pieces = []
@@ -157,6 +165,7 @@ def _merge_weak_cuts(
     seeds: list[tuple[np.ndarray, float]],
     notch_ratio: float,
     lab: np.ndarray | None,
+    min_core: float,
 ) -> list[set[int]]:
     radii = [r for _, r in seeds]
     # Colour is looked at only once a cut fails the notch test: it costs more than the shape.
@@ -175,6 +184,9 @@ def _merge_weak_cuts(
         hull = _pair_hull(labels, a, b)
         depths = [cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in ends]
         if min(depths) >= need:
+            continue
+        if min(radii[a - 1], radii[b - 1]) < min_core:
+            parent[find(a)] = find(b)
             continue
         if lab is not None and hues is None:
             hues = _core_hues(labels > 0, seeds, lab)

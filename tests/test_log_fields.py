@@ -1,8 +1,9 @@
 """Every structured log field in the code is a name journald keeps.
 
 journald stores only fields named [A-Z0-9_] that do not start with "_" and drops the others
-without a word (NOTES.md), so a lower-case `extra={"lane": 3}` is lost in production while every
-test that reads caplog still passes. This reads the source, so a new log call is covered too."""
+without a word (docs/method.md), so a lower-case `extra={"lane": 3}` is lost in production
+while every test that reads caplog still passes. This reads the source, so a new log call is
+covered too."""
 
 from __future__ import annotations
 

@@ -180,8 +180,8 @@ def test_truth_centres_lie_on_the_rendered_objects(tmp_path, kw):
 
 
 def test_truth_edges_list_partly_visible_objects(tmp_path):
-    _, centre, _ = _clip(tmp_path, "centre", seconds=2.0)
-    _, edges, _ = _clip(tmp_path, "edges", seconds=2.0, truth_edges=True)
+    _, centre, _ = _clip(tmp_path, "centre", seconds=2.0, truth_edges=False)
+    _, edges, _ = _clip(tmp_path, "edges", seconds=2.0)
     def rows(t):
         return {(o["id"], r[0]): r for o in t["objects"] for r in o["frames"]["anterior"]}
     c, e = rows(centre), rows(edges)

@@ -88,7 +88,7 @@ verify_unit() {
     local err
     err=$(systemd-analyze verify "$unit" 2>&1 >/dev/null) || { echo "$err" >&2; exit 1; }
     [ -n "${check:-}" ] && rm -r "$check"
-    # verify exits 0 on directives it ignores, so anything on stderr is a failure (NOTES.md).
+    # verify exits 0 on directives it ignores, so anything on stderr is a failure (docs/method.md).
     if [ -n "$err" ]; then
         echo "$err" >&2
         say "systemd-analyze verify complained about $UNIT"

@@ -5,7 +5,7 @@
     python tools/make_heldout.py --list                             # names and options only
 
 Each clip goes into OUT/<set>/<name>/ (anterior.mp4, posterior.mp4, scene.toml, truth.json, with
-truth listing partly visible objects as DESIGN.md says), and OUT/index.json lists every clip
+truth listing partly visible objects as docs/contracts.md says), and OUT/index.json lists every clip
 with its set, options and the `vegbot simulate` command that makes it again.
 
 Sets:

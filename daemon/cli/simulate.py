@@ -133,9 +133,9 @@ def add_subcommand(subparsers: Any) -> None:
                       help="seed of a random style")
     look.add_argument("--belt-colour", type=_bgr, default=None, metavar="B,G,R",
                       help="belt colour (B,G,R 0..255 or #RRGGBB), over the style's")
-    look.add_argument("--truth-edges", action="store_true",
-                      help="truth lists objects while any part is in view (DESIGN.md), not only "
-                      "while their centre is")
+    look.add_argument("--centre-truth", dest="truth_edges", action="store_false",
+                      help="truth lists objects only while their centre is in view (the old "
+                      "simulator's truth), not while any part is (docs/contracts.md)")
     p.set_defaults(func=run)
 
 

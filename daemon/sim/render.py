@@ -88,7 +88,7 @@ class CameraRenderer:
         self.scene = scene
         self.style = style
         # False: truth lists an object only while its centre is in the image (the original);
-        # True: while any of its body is (DESIGN.md's contract, what outside renderers write).
+        # True: while any of its body is (docs/contracts.md; what outside renderers write).
         self.truth_edges = truth_edges
         self._offset = g.view_offset_px(camera)
         self._work = surroundings(g, rng, style.surroundings)

@@ -49,7 +49,8 @@ class SimOptions:
     dropped_frames: bool = False  # cameras skip ticks now and then; a few corrupt frames
     worker_error: float = 0.01  # P(miss a target); P(remove a non-target) is half that
     fps: float = 30.0
-    # Geometry (DESIGN.md's scene config): written into scene.toml; truth is in image pixels.
+    # Geometry (the scene contract, docs/contracts.md): written into scene.toml; truth is in
+    # image pixels.
     direction: str = "+x"
     px_per_cm: float = 12.0
     distance_cm: float = 90.0
@@ -61,9 +62,9 @@ class SimOptions:
     style: str = "default"
     style_seed: int | None = None
     belt_colour: tuple[float, float, float] | None = None  # BGR; overrides the style's
-    # Truth lists an object while any of its body is in the image (DESIGN.md), not only while
-    # its centre is; off by default so the original clips' truth stays as recorded.
-    truth_edges: bool = False
+    # Truth lists an object while any of its body is in the image (docs/contracts.md); False
+    # lists it only while its centre is, as the simulator did before 2026-12-14.
+    truth_edges: bool = True
     hands: float = 0.0  # P(the hands picking an object move a kept neighbour near it)
 
     def geometry(self) -> Geometry:

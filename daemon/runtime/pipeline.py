@@ -15,6 +15,7 @@ from daemon.config import Config
 from daemon.learn.stage import LearningStage
 from daemon.observe import Observer
 from daemon.sources.source import Frame
+from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
@@ -34,6 +35,7 @@ class Camera:
 class Pipeline:
     cfg: Config
     belt: BeltMotion = field(init=False)
+    clocks: Clocks = field(init=False)
     observer: Observer = field(init=False)
     cameras: dict[str, Camera] = field(default_factory=dict)
     frames: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
@@ -44,6 +46,7 @@ class Pipeline:
 
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
+        self.clocks = Clocks(self.cfg.cameras.fps, self.belt)
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
@@ -76,7 +79,7 @@ class Pipeline:
     def clock(self, name: str, frame: Frame) -> float:
         """The frame's time on the pipeline clock: its stamp plus the frames this camera is
         known to have lost (see Tracker.skipped_frames)."""
-        return frame.t + self.skipped.get(name, 0) / self.cfg.cameras.fps
+        return self.clocks.run_s(frame.t, self.skipped.get(name, 0))
 
     def process(self, name: str, frame: Frame) -> list[dict[str, Any]]:
         """One frame of one camera; frames must arrive in time order across both cameras."""

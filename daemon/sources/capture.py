@@ -12,6 +12,7 @@ import time
 from collections import deque
 
 from daemon.sources.source import Frame, FrameSource
+from daemon.timebase import rebase
 
 log = logging.getLogger("vegbot.capture")
 
@@ -72,10 +73,7 @@ class Capture:
             self.source.close()
 
     def _rebase(self, frame: Frame) -> Frame:
-        origin = clock_origin(self.source)
-        if origin is not None and self._base is not None:
-            frame.t += origin - self._base
-        return frame
+        return rebase(frame, clock_origin(self.source), self._base)
 
     def _put(self, frame: Frame) -> None:
         with self._wake:

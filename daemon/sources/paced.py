@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 from daemon.sources.source import (
     Frame,
@@ -47,8 +48,7 @@ class PacedFileSource(FrameSource):
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            frame.t = time.monotonic() - self.t0
-            yield frame
+            yield replace(frame, t=time.monotonic() - self.t0)
 
     def describe(self) -> str:
         return f"{self._inner.describe()}, played paced at {self.fps:g} fps"

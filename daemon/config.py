@@ -5,8 +5,9 @@ radius of the circumscribing circle, 64x64 crops)."""
 
 from __future__ import annotations
 
+import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +123,54 @@ class LearnConfig:
     infer_threads: int = 1
 
 
+JET_MODES = ("observe", "assist", "active")
+
+
+@dataclass(frozen=True)
+class JetLane:
+    """One jet: the lateral span of the belt it covers (belt cm from the view centre line, left
+    of travel negative, as TrackSummary.across_cm) and the [io] lane whose coil drives it."""
+
+    from_cm: float
+    to_cm: float
+    io_lane: int
+
+
+# One lane across the whole belt, on [io] lane 0: what a scene config with only mode and
+# distance_cm runs with (DESIGN.md, "Jets").
+WHOLE_BELT = (JetLane(-math.inf, math.inf, 0),)
+
+
+@dataclass(frozen=True)
+class JetsConfig:
+    """The jets and the trust gate (docs/jets.md says how the defaults were chosen)."""
+
+    mode: str = "observe"
+    distance_cm: float = 0.0  # anterior view centre to the jet line; required unless observe
+    lanes: tuple[JetLane, ...] = WHOLE_BELT
+    # Pulse width: the time this fraction of the object's length takes to pass the jet at the
+    # current speed, centred on the object's centre, within [pulse_min_ms, pulse_max_ms].
+    pulse_cover: float = 0.5
+    pulse_min_ms: float = 10.0
+    pulse_max_ms: float = 60.0
+    # The pulse is handed to the I/O writer this long before its on-edge: later means a fresher
+    # speed estimate; it must exceed a frame interval plus the processing delay.
+    commit_s: float = 0.1
+    # No pulse while the belt is slower than this (its arrival is then unknown).
+    min_speed_cm_s: float = 5.0
+    audit_fraction: float = 0.1  # of would-fire objects, left to the worker on purpose
+    audit_seed: int = 0
+    # The trust gate (daemon/jets/gate.py): Wilson 95 % lower bounds over the last judged
+    # objects, per stratum of the model's decision.
+    keep_window: int = 200  # judged objects the model would keep
+    remove_window: int = 40  # judged objects the model would remove
+    agreement_bar: float = 0.93
+    precision_bar: float = 0.80
+    recall_bar: float = 0.70
+    hysteresis: float = 0.05  # closes once a bound is this far below its bar
+    stale_model_s: float = 300.0  # no new model for this long (run seconds) closes the gate
+
+
 @dataclass(frozen=True)
 class Config:
     path: Path | None
@@ -133,6 +182,7 @@ class Config:
     crops: CropConfig = field(default_factory=CropConfig)
     learn: LearnConfig = field(default_factory=LearnConfig)
     io: Any = None  # firmware_io.config.IoConfig when an [io] table is present
+    jets: JetsConfig = field(default_factory=JetsConfig)
 
     def resolve_source(self, source: str) -> str:
         """Relative file paths are relative to the config file, so a scene travels as a folder."""
@@ -175,6 +225,7 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         learn=_learn(root.table("learn")),
         io=_io(root),
     )
+    cfg = replace(cfg, jets=_jets(root.table("jets"), cfg))
     root.check_unused()
     return cfg
 
@@ -346,3 +397,68 @@ def _io(root: Table) -> Any:
         return parse_io_config(root.raw("io"), "io")
     except IoConfigError as e:
         raise ConfigError(str(e)) from None
+
+
+def _jets(t: Table, cfg: Config) -> JetsConfig:
+    d = JetsConfig()
+    mode = t.getstr("mode", d.mode, choices=JET_MODES)
+    if mode == "observe" and not t.has("distance_cm"):
+        distance = d.distance_cm
+    else:
+        distance = t.getfloat("distance_cm", above=0.0, maxval=cfg.cameras.distance_cm)
+    io_lanes = len(cfg.io.lanes) if cfg.io is not None else 4  # [io]'s default: 4 dry-run lanes
+    max_on = cfg.io.max_on_ms if cfg.io is not None else 250.0
+    jets = JetsConfig(
+        mode=mode,
+        distance_cm=distance,
+        lanes=_jet_lanes(t, io_lanes),
+        pulse_cover=t.getfloat("pulse_cover", d.pulse_cover, above=0.0, maxval=2.0),
+        pulse_min_ms=t.getfloat("pulse_min_ms", d.pulse_min_ms, above=0.0, maxval=max_on),
+        pulse_max_ms=t.getfloat("pulse_max_ms", d.pulse_max_ms, above=0.0, maxval=max_on),
+        commit_s=t.getfloat("commit_s", d.commit_s, above=0.0, maxval=5.0),
+        min_speed_cm_s=t.getfloat("min_speed_cm_s", d.min_speed_cm_s, above=0.0, maxval=500.0),
+        audit_fraction=t.getfloat("audit_fraction", d.audit_fraction, minval=0.0, maxval=1.0),
+        audit_seed=t.getint("audit_seed", d.audit_seed, minval=0, maxval=2**31 - 1),
+        keep_window=t.getint("keep_window", d.keep_window, minval=10, maxval=100_000),
+        remove_window=t.getint("remove_window", d.remove_window, minval=10, maxval=100_000),
+        agreement_bar=t.getfloat("agreement_bar", d.agreement_bar, above=0.0, maxval=1.0),
+        precision_bar=t.getfloat("precision_bar", d.precision_bar, minval=0.0, maxval=1.0),
+        recall_bar=t.getfloat("recall_bar", d.recall_bar, minval=0.0, maxval=1.0),
+        hysteresis=t.getfloat("hysteresis", d.hysteresis, minval=0.0, maxval=0.5),
+        stale_model_s=t.getfloat("stale_model_s", d.stale_model_s, above=0.0),
+    )
+    if jets.pulse_min_ms > jets.pulse_max_ms:
+        raise ConfigError(
+            f"{t.key('pulse_min_ms')}: {jets.pulse_min_ms:g} is above pulse_max_ms "
+            f"{jets.pulse_max_ms:g}"
+        )
+    t.check_unused()
+    return jets
+
+
+def _jet_lanes(t: Table, io_lanes: int) -> tuple[JetLane, ...]:
+    if not t.has("lanes"):
+        return WHOLE_BELT
+    raw = t.raw("lanes")
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{t.key('lanes')}: expected a non-empty array of tables "
+                          "[[jets.lanes]] with from_cm, to_cm, io_lane")
+    lanes = []
+    for i, item in enumerate(raw):
+        lt = Table(item, f"{t.key('lanes')}[{i}]")
+        lane = JetLane(
+            from_cm=lt.getfloat("from_cm", minval=-1000.0, maxval=1000.0),
+            to_cm=lt.getfloat("to_cm", minval=-1000.0, maxval=1000.0),
+            io_lane=lt.getint("io_lane", minval=0, maxval=io_lanes - 1),
+        )
+        if lane.to_cm <= lane.from_cm:
+            raise ConfigError(f"{lt.key('to_cm')}: {lane.to_cm:g} must be above from_cm "
+                              f"{lane.from_cm:g}")
+        lt.check_unused()
+        lanes.append(lane)
+    lanes.sort(key=lambda ln: ln.from_cm)
+    for a, b in zip(lanes, lanes[1:], strict=False):
+        if b.from_cm < a.to_cm:
+            raise ConfigError(f"{t.key('lanes')}: spans {a.from_cm:g}..{a.to_cm:g} and "
+                              f"{b.from_cm:g}..{b.to_cm:g} overlap")
+    return tuple(lanes)

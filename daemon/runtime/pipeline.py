@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from daemon.config import Config
+from daemon.jets.stage import JetStage
 from daemon.learn.stage import LearningStage
 from daemon.observe import Observer
 from daemon.sources.source import Frame
@@ -47,6 +48,7 @@ class Pipeline:
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
         self.clocks = Clocks(self.cfg.cameras.fps, self.belt)
+        self.jets = JetStage(self.cfg, self.clocks)
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
@@ -109,13 +111,21 @@ class Pipeline:
         if name == "posterior":
             self._last_posterior = (frame.index, t)
             events += self.observer.update(frame.index, t)
-        return events + self._learn()
+        events += self._learn()
+        return events + self._jets(events, t)
+
+    def _jets(self, events: list[dict[str, Any]], t: float) -> list[dict[str, Any]]:
+        alive = None if self.learning is None else self.learning.learner.alive
+        return self.jets.step(events, self._last_anterior[0], t, alive)
 
     def _learn(self) -> list[dict[str, Any]]:
         labelled = self.observer.drain_labelled()
+        t = self._last_posterior[1]
+        # A label the jets may have caused never trains (daemon/jets/stage.py).
+        trainable = [(tr, rm) for tr, rm in labelled if self.jets.on_label(tr.id, rm, t)]
         if self.learning is None:
             return []
-        for track, removed in labelled:
+        for track, removed in trainable:
             self.learning.on_label(track, removed)
         return self.learning.events()
 
@@ -123,6 +133,7 @@ class Pipeline:
         for tr in tracks:
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
+                self.jets.on_track(tr)
                 if self.learning is not None:
                     self.learning.predict(tr, frame, t)
                 self.observer.add_anterior(tr)
@@ -144,4 +155,5 @@ class Pipeline:
         events += self._learn()
         if self.learning is not None:
             events += self.learning.close()
+        self.jets.flush()
         return events

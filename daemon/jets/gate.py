@@ -1,0 +1,130 @@
+"""The trust gate: assist mode fires only while the model has proven itself against the worker.
+
+What is measured is the model's prequential agreement with the worker, and its recall and
+precision of the removed class, each as a Wilson 95 % lower bound over recent judged objects.
+While the jets fire, the objects the model would remove are judged only through the audit sample
+(the rest never reach the worker), so a plain window over judged objects would hold almost only
+would-keep objects and flatter the model. The window is therefore kept per stratum of the model's
+decision, and the strata are recombined with the share of would-remove decisions among all
+decided objects (counted without labels):
+
+    precision   P(worker removed | model: remove)   Wilson lower bound over the last
+                                                    `remove_window` judged would-remove objects
+    omission    P(worker removed | model: keep)     Wilson upper bound over the last
+                                                    `keep_window` judged would-keep objects
+    agreement = share * precision + (1 - share) * (1 - omission)
+    recall    = share * precision / (share * precision + (1 - share) * omission)
+
+Each is computed from the two one-sided bounds, so each is itself a lower bound (both formulas
+rise with precision and fall with omission). Before the jets fire every object is judged and the
+strata are just a partition of the same objects.
+
+The gate opens when all three bounds reach their bars and the model is fresh; it closes when any
+falls `hysteresis` below its bar, or the model goes stale (no new model for `stale_model_s`, or
+the learner process is dead). Every open and close is one log line with the bounds.
+docs/jets.md gives the calculation behind the default bars and windows.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from daemon.config import JetsConfig
+
+log = logging.getLogger("vegbot.jets")
+
+Z95 = 1.959964  # two-sided 95 %: each one-sided bound holds with 97.5 %
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval for k successes in n trials; (0, 1) when n is 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    agreement: float
+    precision: float
+    recall: float
+    share: float  # of decided objects the model would remove
+    judged_remove: int
+    judged_keep: int
+
+    def describe(self) -> str:
+        return (f"agreement >= {100 * self.agreement:.1f} %, precision >= "
+                f"{100 * self.precision:.1f} %, recall >= {100 * self.recall:.1f} % "
+                f"({self.judged_remove}+{self.judged_keep} judged)")
+
+
+class TrustGate:
+    def __init__(self, cfg: JetsConfig) -> None:
+        self.cfg = cfg
+        self.open = False
+        self.opened = 0  # times it opened
+        self.closed = 0
+        self.stale: str | None = None  # why the model is stale, None when fresh
+        self._remove: deque[bool] = deque(maxlen=cfg.remove_window)  # worker removed it?
+        self._keep: deque[bool] = deque(maxlen=cfg.keep_window)
+        self._decided: deque[bool] = deque(maxlen=cfg.remove_window + cfg.keep_window)
+        self.judged = 0
+
+    def decided(self, would_remove: bool) -> None:
+        """Every object the model decided, judged later or not: the share of each stratum."""
+        self._decided.append(would_remove)
+
+    def judge(self, would_remove: bool, worker_removed: bool) -> None:
+        """An object whose outcome the worker decided (never one the jets removed)."""
+        (self._remove if would_remove else self._keep).append(worker_removed)
+        self.judged += 1
+
+    def bounds(self) -> Bounds:
+        share = sum(self._decided) / len(self._decided) if self._decided else 0.0
+        precision = wilson(sum(self._remove), len(self._remove))[0]
+        omission = wilson(sum(self._keep), len(self._keep))[1]
+        agreement = share * precision + (1 - share) * (1 - omission)
+        hit = share * precision
+        recall = hit / (hit + (1 - share) * omission) if hit > 0 else 0.0
+        return Bounds(agreement, precision, recall, share, len(self._remove), len(self._keep))
+
+    def update(self, t: float, stale: str | None) -> bool | None:
+        """Re-evaluate at run time t; stale: why the model cannot be trusted now (None: fresh).
+        Returns True when it opened, False when it closed, None when unchanged."""
+        if stale != self.stale and stale is not None:
+            log.info("model stale at t=%.1f s: %s", t, stale, extra={"JETS": "stale"})
+        self.stale = stale
+        b = self.bounds()
+        bars = (self.cfg.agreement_bar, self.cfg.precision_bar, self.cfg.recall_bar)
+        have = (b.agreement, b.precision, b.recall)
+        if not self.open:
+            if stale is None and all(h >= bar for h, bar in zip(have, bars, strict=True)):
+                self.open = True
+                self.opened += 1
+                log.warning("trust gate OPEN at t=%.1f s: %s", t, b.describe(),
+                            extra=_fields("open", b))
+                return True
+            return None
+        low = [n for n, h, bar in zip(("agreement", "precision", "recall"), have, bars,
+                                      strict=True) if h < bar - self.cfg.hysteresis]
+        if stale is not None or low:
+            self.open = False
+            self.closed += 1
+            why = stale if stale is not None else ", ".join(low) + " below the bar"
+            log.warning("trust gate CLOSED at t=%.1f s (%s): %s", t, why, b.describe(),
+                        extra=_fields("closed", b))
+            return False
+        return None
+
+
+def _fields(state: str, b: Bounds) -> dict[str, object]:
+    # journald keeps only upper-case field names (NOTES.md)
+    return {"JETS_GATE": state, "GATE_AGREEMENT": round(b.agreement, 4),
+            "GATE_PRECISION": round(b.precision, 4), "GATE_RECALL": round(b.recall, 4)}

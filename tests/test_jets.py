@@ -1,0 +1,286 @@
+"""The jets: schedule under speed changes and stops, one pulse per object (on a real Modbus
+server), the trust gate and its staleness, the audit fraction, jet misses, honest labels."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from daemon.config import JetLane, JetsConfig, parse_config
+from daemon.jets.decide import Decider, audit_draw
+from daemon.jets.gate import TrustGate, wilson
+from daemon.jets.geometry import lanes_for, pulse_ms
+from daemon.jets.schedule import Commit, Schedule
+from daemon.jets.stage import JetStage
+from daemon.runtime.pipeline import Pipeline
+from daemon.timebase import Clocks
+from daemon.vision.belt import BeltMotion
+from daemon.vision.track import TrackSummary
+
+FPS = 30.0
+SCENE: dict[str, Any] = {
+    "belt": {"speed_cm_s": 50.0},
+    "cameras": {"fps": FPS, "distance_cm": 90.0, "px_per_cm": 12.0,
+                "anterior": {"source": "a.mp4"}, "posterior": {"source": "p.mp4"}},
+}
+
+
+def _cfg(**jets: Any) -> Any:
+    return parse_config({**SCENE, "jets": {"mode": "assist", "distance_cm": 40.0, **jets}})
+
+
+class Belt:
+    """A belt driven tick by tick at a chosen speed, measured every tick."""
+
+    def __init__(self, speed: float) -> None:
+        self.motion = BeltMotion(speed)
+        self.t = 0.0
+        self.motion.advance(0.0, [speed])
+
+    def run(self, seconds: float, speed: float, each: Any = None) -> None:
+        for _ in range(round(seconds * FPS)):
+            self.t += 1 / FPS
+            self.motion.advance(self.t, [speed] * 3)
+            if each is not None:
+                each(self.t)
+
+
+def _schedule(belt: Belt, cfg: JetsConfig | None = None) -> tuple[Schedule, list[Commit]]:
+    fired: list[Commit] = []
+    cfg = cfg or JetsConfig(mode="assist", distance_cm=40.0)
+    return Schedule(cfg, Clocks(FPS, belt.motion), valve_s=0.010, fire=fired.append), fired
+
+
+def _true_crossing(belt: BeltMotion, target_cm: float, t_max: float) -> float:
+    """When the odometer really reached target_cm (fine search over the recorded ticks)."""
+    ts = np.arange(0.0, t_max, 1e-4)
+    odo = np.array([belt.odometer(t) for t in ts])
+    return float(ts[np.searchsorted(odo, target_cm)])
+
+
+def test_pulse_follows_a_speed_change_before_the_jet() -> None:
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(0.3, 50.0, sched.tick)
+    belt.run(2.0, 25.0, sched.tick)  # halves the speed on the way
+    assert len(fired) == 1
+    c = fired[0]
+    width = pulse_ms(sched.cfg, 3.0, 25.0)
+    assert c.ms == pytest.approx(width)
+    ideal = _true_crossing(belt.motion, 40.0, belt.t) - 0.010 - width / 2000
+    assert abs(c.on_s - ideal) < 0.002, (c.on_s, ideal)
+    at_50 = 40.0 / 50.0 - 0.010 - width / 2000
+    assert c.on_s > at_50 + 0.3  # a schedule frozen at the first speed would be far too early
+
+
+def test_no_pulse_while_the_belt_stands_then_on_time_after_it_restarts() -> None:
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(0.5, 50.0, sched.tick)  # 25 cm: still 15 cm before the jet
+    belt.run(3.0, 0.0, sched.tick)
+    assert fired == []
+    belt.run(1.0, 50.0, sched.tick)
+    assert len(fired) == 1
+    ideal = _true_crossing(belt.motion, 40.0, belt.t) - 0.010 - fired[0].ms / 2000
+    assert abs(fired[0].on_s - ideal) < 0.003
+
+
+def test_unmeasured_belt_is_not_fired_blind() -> None:
+    belt = Belt(10.0)
+    sched, fired = _schedule(belt)
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)  # due in 4 s at 10 cm/s
+    belt.run(0.3, 10.0, sched.tick)
+    # nothing measures the belt any more (an empty view): a stop would go unseen
+    for _ in range(round(6.0 * FPS)):
+        belt.t += 1 / FPS
+        belt.motion.advance(belt.t, [])
+        sched.tick(belt.t)
+    assert fired == [] and sched.stats.blind == 1
+
+
+def test_one_pulse_per_object_on_a_real_modbus_server() -> None:
+    from firmware_io.config import parse_io_config
+    from firmware_io.outputs import open_outputs
+
+    out = open_outputs(parse_io_config({"backend": "sim", "writer": "thread"}))
+    try:
+        assert out.wait_ready(5.0)
+        assert out.device is not None
+        belt = Belt(50.0)
+        base = time.monotonic() + 0.2
+        clocks = Clocks(FPS, belt.motion, io_base=base)
+
+        def fire(c: Commit) -> None:
+            for lane in c.lanes:
+                out.pulse(lane, c.ms, at=clocks.io_s(c.on_s))
+
+        sched = Schedule(JetsConfig(mode="assist", distance_cm=20.0), clocks, 0.0, fire)
+        for _ in range(3):  # the same object decided three times
+            sched.add(7, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+        sched.add(8, mark_cm=-10.0, across_cm=0.0, radius_cm=3.0)
+
+        def tick(t: float) -> None:
+            while time.monotonic() < base + t:  # run the belt in real time
+                time.sleep(0.001)
+            sched.tick(t)
+
+        belt.run(1.0, 50.0, tick)
+        assert out.wait_idle(2.0)
+        ons = [(t, c) for t, c, v in out.device.edges() if v and c == 0]
+        assert len(ons) == 2, out.device.edges()
+        assert sched.stats.committed == 2
+    finally:
+        out.close()
+
+
+def test_lanes_and_pulse_width() -> None:
+    lanes = (JetLane(-10, 0, 0), JetLane(0, 10, 1))
+    assert lanes_for(-5.0, 2.0, lanes) == [0]
+    assert lanes_for(0.3, 2.0, lanes) == [0, 1]  # its core straddles the border: both
+    assert lanes_for(1.5, 2.0, lanes) == [1]  # only its rim crosses: the nearer one
+    assert lanes_for(30.0, 2.0, lanes) == []
+    cfg = JetsConfig()
+    assert pulse_ms(cfg, 3.0, 50.0) == pytest.approx(60.0)  # 3 cm of object at 50 cm/s
+    assert pulse_ms(cfg, 0.5, 50.0) == cfg.pulse_min_ms
+    assert pulse_ms(cfg, 3.0, 5.0) == cfg.pulse_max_ms
+
+
+def _open_gate(gate: TrustGate, rng: np.random.Generator, n: int = 600) -> None:
+    for i in range(n):
+        remove = rng.random() < 1 / 7
+        gate.decided(remove)
+        gate.judge(remove, remove)
+        gate.update(float(i), None)
+
+
+def test_gate_opens_on_a_good_model_and_never_on_a_coin() -> None:
+    rng = np.random.default_rng(0)
+    good = TrustGate(JetsConfig())
+    _open_gate(good, rng)
+    assert good.open
+    bad = TrustGate(JetsConfig())
+    for i in range(3000):
+        remove = rng.random() < 1 / 7
+        worker = rng.random() < 1 / 7
+        bad.decided(remove)
+        bad.judge(remove, worker)
+        bad.update(float(i), None)
+    assert not bad.open and bad.opened == 0
+
+
+def test_stale_model_closes_the_gate(caplog: pytest.LogCaptureFixture) -> None:
+    cfg = _cfg(stale_model_s=60.0)
+    stage = JetStage(cfg, Clocks(FPS, BeltMotion(50.0)))
+    rng = np.random.default_rng(1)
+    stage.step([{"type": "prediction", "track": 1, "p_remove": 0.1, "model": 3}], 0, 0.0, True)
+    _open_gate(stage.gate, rng)
+    stage.step([], 0, 10.0, True)
+    assert stage.gate.open
+    with caplog.at_level(logging.WARNING, logger="vegbot.jets"):
+        stage.step([], 0, 61.0, True)
+    assert not stage.gate.open
+    assert any("trust gate CLOSED" in r.message and "no new model" in r.message
+               for r in caplog.records)
+    # a new model opens it again; a dead learner closes it
+    stage.step([{"type": "prediction", "track": 2, "p_remove": 0.1, "model": 4}], 0, 62.0, True)
+    assert stage.gate.open
+    stage.step([], 0, 63.0, False)
+    assert not stage.gate.open and stage.gate.stale == "learner process not running"
+
+
+def test_audit_fraction_is_honoured() -> None:
+    n = 20000
+    draws = [audit_draw(t, 0) for t in range(1, n + 1)]
+    for frac in (0.1, 0.25):
+        got = sum(d < frac for d in draws) / n
+        assert abs(got - frac) < 4 * math.sqrt(frac * (1 - frac) / n), (frac, got)
+    gate = TrustGate(JetsConfig())
+    gate.open = True
+    dec = Decider(JetsConfig(mode="assist", distance_cm=40.0), 0.5, gate)
+    ds = [dec.decide(t, 0.9, 1) for t in range(1, n + 1)]
+    audited = sum(d.audited for d in ds)
+    assert abs(audited / n - 0.1) < 4 * math.sqrt(0.09 / n)
+    assert all(d.fire != d.audited for d in ds)
+    # deterministic: the same track is always drawn the same way
+    assert [dec.decide(t, 0.9, 1).audited for t in range(1, 50)] == [d.audited for d in ds[:49]]
+
+
+def test_wilson_matches_the_textbook_value() -> None:
+    lo, hi = wilson(95, 100)
+    assert lo == pytest.approx(0.8882, abs=1e-4) and hi == pytest.approx(0.9785, abs=1e-4)
+
+
+def _summary(track: int) -> TrackSummary:
+    return TrackSummary(track, "anterior", 0, 10, 0.0, 0.3, mark_cm=0.0, across_cm=0.0,
+                        radius_cm=3.0, colour=(0.0, 0.0, 0.0), hits=10, crops=())
+
+
+def _fired_stage(physical: bool) -> tuple[JetStage, Belt]:
+    belt = Belt(50.0)
+    stage = JetStage(_cfg(mode="active"), Clocks(FPS, belt.motion), physical=physical)
+    stage.on_track(_summary(5))
+    stage.step([{"type": "prediction", "track": 5, "p_remove": 0.97, "model": 2}], 0, belt.t,
+               True)
+    rejects: list[dict[str, Any]] = []
+    belt.run(1.5, 50.0, lambda t: rejects.extend(stage.step([], 0, t, True)))
+    assert [r["track"] for r in rejects] == [5] and rejects[0]["lane"] == 0
+    return stage, belt
+
+
+def test_jet_miss_is_counted_and_its_label_trains(caplog: pytest.LogCaptureFixture) -> None:
+    stage, belt = _fired_stage(physical=True)
+    with caplog.at_level(logging.WARNING, logger="vegbot.jets"):
+        assert stage.on_label(5, removed=False, t=belt.t) is True
+    assert stage.stats.jet_misses == 1
+    assert stage.outcomes[5].jet_miss and stage.outcomes[5].fired
+    assert any("jet miss" in r.message for r in caplog.records)
+    assert stage.gate.judged == 0  # a miss is no random sample of would-fire objects
+
+
+def test_a_jetted_object_never_becomes_a_training_label() -> None:
+    stage, belt = _fired_stage(physical=True)
+
+    class Learning:
+        def __init__(self) -> None:
+            self.labels: list[tuple[int, bool]] = []
+            self.learner = type("L", (), {"alive": True})()
+
+        def on_label(self, tr: TrackSummary, removed: bool) -> None:
+            self.labels.append((tr.id, removed))
+
+        def events(self) -> list[dict[str, Any]]:
+            return []
+
+    pipe = Pipeline(stage.cfg)
+    pipe.jets = stage
+    learning = Learning()
+    pipe.learning = learning  # type: ignore[assignment]
+    pipe.observer.labelled = [(_summary(5), True), (_summary(6), True), (_summary(7), False)]
+    pipe._learn()
+    assert learning.labels == [(6, True), (7, False)]  # 5 was fired at and is gone
+    assert stage.stats.jetted == 1 and stage.stats.worker_picks == 1
+
+
+def test_replay_rejects_are_decisions_only() -> None:
+    stage, belt = _fired_stage(physical=False)
+    assert stage.on_label(5, removed=True, t=belt.t) is True  # the worker's label stands
+    assert stage.stats.jet_misses == 0 and stage.stats.jetted == 0
+    assert stage.gate.judged == 1
+
+
+def test_observe_never_fires() -> None:
+    belt = Belt(50.0)
+    stage = JetStage(_cfg(mode="observe"), Clocks(FPS, belt.motion))
+    stage.gate.open = True
+    stage.on_track(_summary(5))
+    stage.step([{"type": "prediction", "track": 5, "p_remove": 0.99, "model": 2}], 0, 0.0, True)
+    out: list[dict[str, Any]] = []
+    belt.run(1.5, 50.0, lambda t: out.extend(stage.step([], 0, t, True)))
+    assert out == [] and stage.stats.fired == 0

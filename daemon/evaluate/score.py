@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from daemon.evaluate.jets_score import JetsScore, score_jets
 from daemon.evaluate.truth import Truth
 from daemon.vision.matching import greedy_pairs
 
@@ -148,6 +149,7 @@ class Score:
     predictions: int = 0  # prediction events
     predictions_model_zero: int = 0  # of them, made with no model yet
     predictions_spurious: int = 0  # tracks with predictions that match no object
+    jets: JetsScore | None = None  # None: the events hold no rejects
 
     def as_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -166,6 +168,7 @@ class Score:
                 "spurious_tracks": self.predictions_spurious,
             },
             "selection": self.selection.as_dict() if self.selection else None,
+            "jets": self.jets.as_dict() if self.jets else None,
         }
         return d
 
@@ -186,7 +189,7 @@ class Score:
             f"  removed class: recall {100 * lab.recall:.2f}%  precision {100 * lab.precision:.2f}%"
             f"  ({lab.actually_removed} removed by the worker)",
         ]
-        return out + self._selection_lines()
+        return out + self._selection_lines() + (self.jets.lines() if self.jets else [])
 
     def _selection_lines(self) -> list[str]:
         sel = self.selection
@@ -238,6 +241,8 @@ def score(
         result.predictions_spurious = len({int(e["track"]) for e in preds} - set(votes))
         records = _records(truth, events, votes)
         result.selection = score_selection(records, after_minute, until_minute, threshold)
+    if any(e["type"] == "reject" for e in events):
+        result.jets = score_jets(truth, events, _track_objects(votes), after_minute)
     return result
 
 

@@ -84,6 +84,13 @@ class JetStage:
                         "ignored (commissioning only)", self.cfg.learn.threshold,
                         extra={"JETS_MODE": "active"})
 
+    def attach(self, fire: Any) -> None:
+        """Live: pulses now go to real jets (fire: Callable[[Commit], None]), so the posterior
+        view shows their effect and the label rules for fired objects apply."""
+        self.physical = True
+        self.fire = fire
+        self.schedule.fire = fire
+
     def on_track(self, tr: TrackSummary) -> None:
         self._tracks[tr.id] = tr
 

@@ -20,7 +20,7 @@ from daemon.errors import VegbotError
 
 log = logging.getLogger("vegbot.audit")
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
     id INTEGER PRIMARY KEY,
@@ -67,6 +67,17 @@ class AuditRow:
     labelled_at: float
     prediction: float | None = None  # p_remove made before the label; None without a model
     model_version: str | None = None
+    fired: bool | None = None  # a jet pulse was committed for it; None: jets not in this run
+    audited: bool | None = None  # would have fired; left to the worker on purpose
+    jet_miss: bool | None = None  # fired at, yet seen at the posterior view
+    jet_lane: int | None = None
+    planned_on_s: float | None = None  # coil on-edge asked for, run seconds
+    actual_on_s: float | None = None  # on-edge the module reported (simulated module only)
+
+
+# Version 2 adds the jets' columns (`fired` was in version 1's table, unused).
+_V2_COLUMNS = {"audited": "INTEGER", "jet_miss": "INTEGER", "jet_lane": "INTEGER",
+               "planned_on_s": "REAL", "actual_on_s": "REAL"}
 
 
 _COLUMNS = [f.name for f in fields(AuditRow)]
@@ -109,7 +120,12 @@ class AuditLog:
             raise sqlite3.DatabaseError(
                 f"schema version {version} is newer than this vegbot ({SCHEMA_VERSION})"
             )
-        self._db.executescript("BEGIN;" + SCHEMA + f"PRAGMA user_version={SCHEMA_VERSION};COMMIT;")
+        self._db.executescript("BEGIN;" + SCHEMA + "COMMIT;")
+        # A fresh table is made as version 1 and migrated like an old one: one path for both.
+        have = {r[1] for r in self._db.execute("PRAGMA table_info(objects)")}
+        add = "".join(f"ALTER TABLE objects ADD COLUMN {name} {kind};"
+                      for name, kind in _V2_COLUMNS.items() if name not in have)
+        self._db.executescript(f"BEGIN;{add}PRAGMA user_version={SCHEMA_VERSION};COMMIT;")
 
     def record(self, row: AuditRow) -> None:
         self._q.put(row)

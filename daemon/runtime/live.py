@@ -23,6 +23,7 @@ from typing import Any
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
+from daemon.jets.live import LiveJets, open_jet_outputs
 from daemon.learn.stage import LearningStage
 from daemon.runtime.audit import AuditLog, AuditRow
 from daemon.runtime.pipeline import CAMERAS, Pipeline
@@ -36,6 +37,7 @@ from daemon.vision.track import TrackSummary
 log = logging.getLogger("vegbot.live")
 
 STATUS_S = 2.0  # how often STATUS= is refreshed
+TRUST_LOG_S = 60.0  # how often the jets' state goes to the journal
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
@@ -85,9 +87,11 @@ class Processor:
         audit: AuditLog,
         events: EventWriter,
         learning: LearningStage | None = None,
+        outputs: Any = None,
     ) -> None:
         self.pipe = AuditedPipeline(cfg)
         self.pipe.learning = learning
+        self.jets = LiveJets(cfg, self.pipe, outputs)
         self.predictions: dict[int, dict[str, Any]] = {}  # track -> its latest prediction
         self.merger = merger
         self.audit = audit
@@ -150,6 +154,7 @@ class Processor:
                 labelled_at=time.time(),
                 prediction=None if pred is None or not pred["model"] else pred["p_remove"],
                 model_version=None if pred is None or not pred["model"] else str(pred["model"]),
+                **self.jets.audit_fields(e["track"]),
             )
         )
         verdict = "removed by the worker" if e["removed"] else "kept"
@@ -172,11 +177,12 @@ class LiveDaemon:
         events: EventWriter,
         notifier: Notifier,
         learning: LearningStage | None = None,
+        outputs: Any = None,
     ) -> None:
         self.wake = threading.Condition()
         self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
         self.merger = Merger(self.captures, self.wake)
-        self.processor = Processor(cfg, self.merger, audit, events, learning)
+        self.processor = Processor(cfg, self.merger, audit, events, learning, outputs)
         self.audit = audit
         self.notifier = notifier
         self.ready = False
@@ -188,6 +194,7 @@ class LiveDaemon:
 
     def run(self, stop: threading.Event) -> None:
         base = time.monotonic()
+        self.processor.jets.start(base)
         self.started = True
         for cap in self.captures.values():
             cap.start(base)
@@ -196,6 +203,7 @@ class LiveDaemon:
         # tenth of the watchdog interval later than due.
         tick = min((self._watchdog_s or 1.0) / 5, 0.2)
         next_status = time.monotonic() + STATUS_S
+        next_trust = time.monotonic() + TRUST_LOG_S
         try:
             while self.processor.thread.is_alive() and not stop.wait(tick):
                 self._maybe_ready()
@@ -203,6 +211,9 @@ class LiveDaemon:
                 if time.monotonic() >= next_status:
                     self.notifier.status(self.status_line())
                     next_status += STATUS_S
+                if time.monotonic() >= next_trust:
+                    self.processor.jets.log_trust()
+                    next_trust += TRUST_LOG_S
                 if self.audit.error:
                     raise AuditError(self.audit.error)
         finally:
@@ -243,7 +254,7 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
-        return line
+        return line + "; " + self.processor.pipe.jets.status()
 
     def dropped(self) -> int:
         return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late
@@ -282,6 +293,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
     learning: LearningStage | None = None
+    outputs = None
     try:
         audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
         events = EventWriter(events_path)
@@ -294,7 +306,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
                 cfg.learn, state_dir, cfg.cameras.fps, resume=True, deterministic=False
             )
             log.info("learner process %d started", learning.learner.pid)
-        daemon = LiveDaemon(cfg, sources, audit, events, notifier, learning)
+        outputs = open_jet_outputs(cfg)
+        daemon = LiveDaemon(cfg, sources, audit, events, notifier, learning, outputs)
         stop = threading.Event()
         with _stop_on_signals(stop) as signals:
             daemon.run(stop)
@@ -304,6 +317,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
             log.info("all footage played")
         return 0
     finally:
+        if outputs is not None:
+            outputs.close()  # all off, whatever else failed
         _close(sources, audit, events, notifier, daemon is not None and daemon.started)
 
 

@@ -134,6 +134,7 @@ class TwinResult:
     non_targets_hit: int = 0
     late: int = 0
     blind: int = 0
+    audited: int = 0  # targets left to the worker on purpose (the audit fraction)
     errors_ms: list[float] = field(default_factory=list)
     planned_ms: list[float] = field(default_factory=list)  # planned on-edge minus ideal
 
@@ -150,7 +151,9 @@ class TwinResult:
             f"hits          {self.fired_hit} of {self.committed} objects fired at "
             f"({100 * self.fired_hit / max(self.committed, 1):.1f} %); targets removed "
             f"{self.targets_hit} of {self.targets} "
-            f"({100 * self.targets_hit / max(self.targets, 1):.1f} %); non-targets hit "
+            f"({100 * self.targets_hit / max(self.targets, 1):.1f} %; {self.audited} held back "
+            f"for audit: {self.targets_hit} of {self.targets - self.audited} others); "
+            "non-targets hit "
             f"{self.non_targets_hit} of {self.objects - self.targets}",
             f"fire time     on-edge minus ideal: median {med:+.2f} ms, |error| p50 {q(0.5):.2f} ms"
             f", p99 {q(0.99):.2f} ms, max {q(1.0):.2f} ms",
@@ -213,7 +216,8 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
     hits, hit_ids = judge(world, edges, base, cfg.jets.distance_cm, cfg.jets.lanes, io.lanes,
                           valve_s)
     r = TwinResult(committed=stage.schedule.stats.committed, late=stage.schedule.stats.late,
-                   blind=stage.schedule.stats.blind, errors_ms=[h.error_ms for h in hits])
+                   blind=stage.schedule.stats.blind, audited=stage.stats.audited,
+                   errors_ms=[h.error_ms for h in hits])
     end = world.travel[-1]
     for o in world.objects:
         if o.mark_cm + cfg.jets.distance_cm > end or world.leaves_view(o) < 0:

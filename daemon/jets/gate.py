@@ -20,8 +20,12 @@ rise with precision and fall with omission). Before the jets fire every object i
 strata are just a partition of the same objects.
 
 The gate opens when all three bounds reach their bars and the model is fresh; it closes when any
-falls `hysteresis` below its bar, or the model goes stale (no new model for `stale_model_s`, or
-the learner process is dead). Every open and close is one log line with the bounds.
+falls `hysteresis` below its bar, when the last `change_window` judged would-keep objects prove
+(the Wilson *lower* bound on their omission rate, with precision taken as 1) that recall is now
+below its bar — a task change shows there first, as targets the model keeps and the worker
+takes, long before the long windows forget the old task — or when the model goes stale (no
+new model for `stale_model_s`, or the learner process is dead). Every open and close is one log
+line with the bounds.
 docs/jets.md gives the calculation behind the default bars and windows.
 """
 
@@ -75,6 +79,7 @@ class TrustGate:
         self._remove: deque[bool] = deque(maxlen=cfg.remove_window)  # worker removed it?
         self._keep: deque[bool] = deque(maxlen=cfg.keep_window)
         self._decided: deque[bool] = deque(maxlen=cfg.remove_window + cfg.keep_window)
+        self._recent_keep: deque[bool] = deque(maxlen=cfg.change_window)
         self.judged = 0
 
     def decided(self, would_remove: bool) -> None:
@@ -84,6 +89,8 @@ class TrustGate:
     def judge(self, would_remove: bool, worker_removed: bool) -> None:
         """An object whose outcome the worker decided (never one the jets removed)."""
         (self._remove if would_remove else self._keep).append(worker_removed)
+        if not would_remove:
+            self._recent_keep.append(worker_removed)
         self.judged += 1
 
     def bounds(self) -> Bounds:
@@ -94,6 +101,15 @@ class TrustGate:
         hit = share * precision
         recall = hit / (hit + (1 - share) * omission) if hit > 0 else 0.0
         return Bounds(agreement, precision, recall, share, len(self._remove), len(self._keep))
+
+    def recall_proven_low(self) -> bool:
+        """The recent would-keep objects show, at 97.5 %, recall below its bar."""
+        if len(self._recent_keep) < self._recent_keep.maxlen:  # type: ignore[operator]
+            return False
+        share = sum(self._decided) / len(self._decided) if self._decided else 0.0
+        omission = wilson(sum(self._recent_keep), len(self._recent_keep))[0]
+        best = share / (share + (1 - share) * omission) if share > 0 else 0.0
+        return best < self.cfg.recall_bar
 
     def update(self, t: float, stale: str | None) -> bool | None:
         """Re-evaluate at run time t; stale: why the model cannot be trusted now (None: fresh).
@@ -114,6 +130,8 @@ class TrustGate:
             return None
         low = [n for n, h, bar in zip(("agreement", "precision", "recall"), have, bars,
                                       strict=True) if h < bar - self.cfg.hysteresis]
+        if not low and self.recall_proven_low():
+            low = ["recent recall"]
         if stale is not None or low:
             self.open = False
             self.closed += 1

@@ -203,7 +203,11 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
             while nxt < len(queue) and world.leaves_view(queue[nxt]) <= world.travel[k]:
                 o = queue[nxt]
                 nxt += 1
-                stage.on_track(TrackSummary(o.id, "anterior", k, k, t, t, o.mark_cm,
+                # The tracker measures the mark on the daemon's own odometer, so the speed
+                # estimate's long-run drift cancels between mark and jet, as it does live.
+                t_mark = world.time_at(o.mark_cm)
+                mark = belt.odometer(t_mark) if t_mark is not None else o.mark_cm
+                stage.on_track(TrackSummary(o.id, "anterior", k, k, t, t, mark,
                                             o.across_cm, o.radius_cm, (0.0, 0.0, 0.0), 10, ()))
                 events.append({"type": "prediction", "track": o.id,
                                "p_remove": 1.0 if o.target else 0.0, "model": 1})

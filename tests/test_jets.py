@@ -17,6 +17,7 @@ from daemon.jets.gate import TrustGate, wilson
 from daemon.jets.geometry import lanes_for, pulse_ms
 from daemon.jets.schedule import Commit, Schedule
 from daemon.jets.stage import JetStage
+from daemon.observe import Label
 from daemon.runtime.pipeline import Pipeline
 from daemon.timebase import Clocks
 from daemon.vision.belt import BeltMotion
@@ -262,9 +263,11 @@ def test_a_jetted_object_never_becomes_a_training_label() -> None:
     pipe.jets = stage
     learning = Learning()
     pipe.learning = learning  # type: ignore[assignment]
-    pipe.observer.labelled = [(_summary(5), True), (_summary(6), True), (_summary(7), False)]
-    pipe._learn()
+    labels = [Label(_summary(n), removed, 0, belt.t, None, False)
+              for n, removed in ((5, True), (6, True), (7, False))]
+    out = pipe._labelled(labels)
     assert learning.labels == [(6, True), (7, False)]  # 5 was fired at and is gone
+    assert [e["track"] for e in out.events] == [5, 6, 7]  # every label is still reported
     assert stage.stats.jetted == 1 and stage.stats.worker_picks == 1
 
 

@@ -30,8 +30,8 @@ def open_jet_outputs(cfg: Config) -> Any:
 
 
 class LiveJets:
-    def __init__(self, cfg: Config, pipe: Pipeline, outputs: Any) -> None:
-        self.cfg = cfg
+    def __init__(self, pipe: Pipeline, outputs: Any) -> None:
+        self.cfg = pipe.cfg
         self.pipe = pipe
         self.outputs = outputs
         if outputs is not None:

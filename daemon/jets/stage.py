@@ -21,10 +21,12 @@ Label rules while physical (docs/jets.md, "Honest labels"):
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from daemon.config import Config
+from daemon.events import RejectEvent
 from daemon.jets.decide import Decider, Decision
 from daemon.jets.gate import TrustGate
 from daemon.jets.schedule import Commit, Schedule
@@ -94,8 +96,8 @@ class JetStage:
     def on_track(self, tr: TrackSummary) -> None:
         self._tracks[tr.id] = tr
 
-    def step(self, events: list[dict[str, Any]], frame: int, t: float,
-             learner_alive: bool | None) -> list[dict[str, Any]]:
+    def step(self, events: Sequence[Mapping[str, Any]], frame: int, t: float,
+             learner_alive: bool | None) -> list[RejectEvent]:
         """After each frame: decide on new predictions, re-plan, commit; reject events out.
         learner_alive: None when this run has no learner (then nothing is ever decided)."""
         for e in events:
@@ -105,7 +107,7 @@ class JetStage:
             self.gate.update(t, self._stale(t, learner_alive))
         return [self._reject(c, frame, t) for c in self.schedule.tick(t)]
 
-    def _predicted(self, e: dict[str, Any], t: float) -> None:
+    def _predicted(self, e: Mapping[str, Any], t: float) -> None:
         model = int(e["model"] or 0)
         if model != self._model:
             self._model, self._model_since = model, t
@@ -127,7 +129,7 @@ class JetStage:
             return f"no new model for {t - self._model_since:.0f} s"
         return None
 
-    def _reject(self, c: Commit, frame: int, t: float) -> dict[str, Any]:
+    def _reject(self, c: Commit, frame: int, t: float) -> RejectEvent:
         self._commits[c.track] = c
         d = self._decisions.get(c.track)
         if d is not None:

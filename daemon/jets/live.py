@@ -68,6 +68,7 @@ class LiveJets:
         return round(self.pipe.clocks.run_from_io(ons[0]), 4) if ons else None
 
     def log_trust(self) -> None:
+        """Every minute, in every mode: in observe mode it says whether assist would fire."""
         j = self.pipe.jets
         b, s = j.gate.bounds(), j.stats
         log.info("%s", j.status(), extra={

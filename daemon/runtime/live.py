@@ -230,7 +230,9 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
-        return line + "; " + self.processor.pipe.jets.status()
+        if self.jets is not None and self.jets.cfg.jets.mode != "observe":
+            line += "; " + self.processor.pipe.jets.status()
+        return line
 
     def dropped(self) -> int:
         return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late

@@ -13,7 +13,9 @@ def test_twin_fires_on_time_and_hits_what_it_fires_at() -> None:
         "belt": {"speed_cm_s": 50.0},
         "cameras": {"fps": 30.0, "distance_cm": 90.0, "px_per_cm": 12.0,
                     "anterior": {"source": "-"}, "posterior": {"source": "-"}},
-        "io": {"backend": "sim"},
+        # the I/O process at real-time priority, as docs/io.md advises (a warning without
+        # CAP_SYS_NICE): on a saturated test machine a normal-priority writer runs late
+        "io": {"backend": "sim", "realtime_priority": 10},
         "jets": {"mode": "active", "distance_cm": 40.0, "audit_fraction": 0.0},
     })
     # seed 0, task 6: several targets within the first 25 s

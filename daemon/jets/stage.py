@@ -35,7 +35,10 @@ from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.jets")
 
-DEFAULT_VALVE_MS = 10.0  # [io] valve_response_ms's default, when there is no [io] table
+DEFAULT_VALVE_MS = 10.0
+# Objects waiting for their label: far more than ever cross between the views at once; a track
+# the observer never labels (end of a stream, a lost posterior) must not grow memory forever.
+PENDING_MAX = 5000  # [io] valve_response_ms's default, when there is no [io] table
 
 
 @dataclass
@@ -114,6 +117,8 @@ class JetStage:
         d = self.decider.decide(e["track"], float(e["p_remove"]), model)
         self.stats.decided += 1
         self._decisions[d.track] = d
+        _bound(self._decisions)
+        _bound(self._tracks)
         tr = self._tracks.pop(d.track, None)
         if d.audited:
             self.stats.audited += 1
@@ -131,6 +136,7 @@ class JetStage:
 
     def _reject(self, c: Commit, frame: int, t: float) -> RejectEvent:
         self._commits[c.track] = c
+        _bound(self._commits)
         d = self._decisions.get(c.track)
         if d is not None:
             d.fired = True
@@ -152,6 +158,7 @@ class JetStage:
             lane=None if commit is None else commit.lanes[0],
             planned_on_s=None if commit is None else round(commit.on_s, 4),
             p_remove=float("nan") if d is None else d.p_remove)
+        _bound(self.outcomes)  # live pops each for its audit row; replay never reads them
         if self.physical and fired:
             if removed:
                 self.stats.jetted += 1
@@ -178,3 +185,8 @@ class JetStage:
             state += f" ({self.gate.stale})"
         return (f"jets {self.cfg.jets.mode}, gate {state}: {b.describe()}; fired {s.fired}, "
                 f"audited {s.audited}, jet misses {s.jet_misses}, worker picks {s.worker_picks}")
+
+
+def _bound(pending: dict[int, Any]) -> None:
+    while len(pending) > PENDING_MAX:
+        del pending[next(iter(pending))]  # the oldest (dicts keep insertion order)

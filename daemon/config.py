@@ -6,12 +6,12 @@ radius of the circumscribing circle, 64x64 crops)."""
 from __future__ import annotations
 
 import math
-import tomllib
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from daemon.checked import Table
+from checkedtoml import Table, TableError, load_toml
 from daemon.errors import ConfigError
 
 DIRECTIONS = ("+x", "-x", "+y", "-y")
@@ -30,6 +30,8 @@ class CameraConfig:
     source: str
     # Polygon in full-resolution pixels; None watches the whole image.
     roi: tuple[Point, ...] | None = None
+    # A recording's capture stamps, one per frame (daemon.sources.stamps); None: index / fps.
+    timestamps: str | None = None
 
 
 @dataclass(frozen=True)
@@ -67,8 +69,11 @@ class ObserveConfig:
     tolerance: float = 1.0  # d, in circumscribing-circle radii (the paper: 1 radius)
     moved_tolerance: float = 2.5  # a leftover posterior object this close was moved, not removed
     settle_s: float = 0.3  # wait past the posterior exit before calling a label
-    # A posterior object this far in mean colour (BGR, 0..441) is another object, however close.
-    colour_tolerance: float = 60.0
+    # A posterior object this far in chromaticity (b, g, r) / (b + g + r) is another object,
+    # however close. Chromaticity ignores brightness, so exposure, the light and the belt's own
+    # brightness do not move it; one object across the two views differs by <= 0.06 on our
+    # simulator (dark and light belts) and the foreign clip, kinds of other colours by >= 0.2.
+    chroma_tolerance: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -114,7 +119,11 @@ class LearnConfig:
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
     export_every_s: float = 10.0  # belt seconds; whichever of the two comes first
-    checkpoint_every_steps: int = 200
+    # Storage budget (docs/service.md): weights and optimiser every this many belt seconds, the
+    # class memories (tens of MB) every memory_every_s; each only if labels came since.
+    checkpoint_every_s: float = 900.0
+    memory_every_s: float = 14400.0
+    min_free_mb: float = 100.0  # below this free, checkpoints are skipped (serving goes on)
     # Replay: a model exported at step s serves predictions from step s + this, the hand-off
     # a live export takes, so replay is deterministic and the trainer may run ahead in parallel.
     handoff_steps: int = 3
@@ -173,6 +182,14 @@ class JetsConfig:
 
 
 @dataclass(frozen=True)
+class AuditConfig:
+    """Retention of the audit log (STATE/audit.db): the oldest rows go first."""
+
+    keep_days: float = 365.0
+    max_mb: float = 1000.0
+
+
+@dataclass(frozen=True)
 class Config:
     path: Path | None
     belt: BeltConfig
@@ -184,27 +201,27 @@ class Config:
     learn: LearnConfig = field(default_factory=LearnConfig)
     io: Any = None  # firmware_io.config.IoConfig when an [io] table is present
     jets: JetsConfig = field(default_factory=JetsConfig)
+    audit: AuditConfig = field(default_factory=AuditConfig)
 
     def resolve_source(self, source: str) -> str:
         """Relative file paths are relative to the config file, so a scene travels as a folder."""
-        if source.startswith("/dev/") or source.isdigit() or self.path is None:
+        if is_device(source) or self.path is None:
             return source
         p = Path(source)
         return str(p if p.is_absolute() else self.path.parent / p)
+
+    def timestamps_of(self, camera: str) -> str | None:
+        """The camera's timestamps file, resolved like its source; None when it has none."""
+        stamps = getattr(self.cameras, camera).timestamps
+        return None if stamps is None else self.resolve_source(stamps)
 
 
 def load_config(path: str | Path) -> Config:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{p}: cannot read config file: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        data = load_toml(p)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
     try:
         return parse_config(data, p)
     except ConfigError as e:
@@ -212,6 +229,13 @@ def load_config(path: str | Path) -> Config:
 
 
 def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
+    try:
+        return _parse(data, path)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _parse(data: dict[str, Any], path: Path | None) -> Config:
     root = Table(data, "")
     belt = _belt(root.table("belt", required=True))
     cameras = _cameras(root.table("cameras", required=True))
@@ -225,10 +249,53 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         crops=_crops(root.table("crops")),
         learn=_learn(root.table("learn")),
         io=_io(root),
+        audit=_audit(root.table("audit")),
     )
     cfg = replace(cfg, jets=_jets(root.table("jets"), cfg))
     root.check_unused()
+    _check_distinct_cameras(cfg)
     return cfg
+
+
+def schema_keys() -> set[str]:
+    """Every key a config may hold ("learn.lr", "io.lanes[].coil"), as the readers ask for
+    them: a config with every table present is read, and the readers record what they read."""
+    from checkedtoml import recording
+
+    sample = {
+        "belt": {},
+        "cameras": {"distance_cm": 90.0, "px_per_cm": 4.9, "anterior": {"source": "a.mp4"},
+                    "posterior": {"source": "p.mp4"}},
+        "io": {"lanes": [{"coil": 0, "name": "left"}]},
+    }
+    with recording() as keys:
+        _parse(sample, None)
+    return keys
+
+
+def is_device(source: str) -> bool:
+    """A V4L2 camera (anything under /dev/, or a bare index), not recorded footage."""
+    return source.startswith("/dev/") or source.isdigit()
+
+
+def _device_identity(source: str) -> str:
+    """The node a camera source ends at: /dev/v4l/by-id/... links resolve to /dev/videoN, and a
+    bare index N is /dev/videoN."""
+    if source.isdigit():
+        source = f"/dev/video{int(source)}"
+    return os.path.realpath(source)
+
+
+def _check_distinct_cameras(cfg: Config) -> None:
+    """Two cameras on one device would both read the same frames (or one would find it busy):
+    every object would be "kept" and nothing learned. Recorded footage may be shared (tests)."""
+    a, p = cfg.cameras.anterior.source, cfg.cameras.posterior.source
+    if is_device(a) and is_device(p) and _device_identity(a) == _device_identity(p):
+        same = _device_identity(a)
+        raise ConfigError(
+            f"cameras.posterior.source: {p!r} is the same device as cameras.anterior.source "
+            f"{a!r} ({same}); each camera needs its own"
+        )
 
 
 def _belt(t: Table) -> BeltConfig:
@@ -257,8 +324,11 @@ def _camera(t: Table, name: str) -> CameraConfig:
     if not source:
         raise ConfigError(f"{t.key('source')}: must not be empty")
     roi = parse_roi(t.raw("roi", None), t.key("roi"))
+    stamps = t.raw("timestamps", None)
+    if stamps is not None and (not isinstance(stamps, str) or not stamps):
+        raise ConfigError(f"{t.key('timestamps')}: {stamps!r} is not a file name")
     t.check_unused()
-    return CameraConfig(name=name, source=source, roi=roi)
+    return CameraConfig(name=name, source=source, roi=roi, timestamps=stamps)
 
 
 def parse_roi(value: Any, key: str) -> tuple[Point, ...] | None:
@@ -328,8 +398,8 @@ def _observe(t: Table) -> ObserveConfig:
         tolerance=t.getfloat("tolerance", d.tolerance, above=0.0, maxval=20.0),
         moved_tolerance=t.getfloat("moved_tolerance", d.moved_tolerance, minval=0.0, maxval=50.0),
         settle_s=t.getfloat("settle_s", d.settle_s, minval=0.0, maxval=60.0),
-        colour_tolerance=t.getfloat(
-            "colour_tolerance", d.colour_tolerance, above=0.0, maxval=442.0
+        chroma_tolerance=t.getfloat(
+            "chroma_tolerance", d.chroma_tolerance, above=0.0, maxval=1.5
         ),
     )
     t.check_unused()
@@ -375,8 +445,10 @@ def _learn(t: Table) -> LearnConfig:
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,
                                     maxval=1_000_000),
         export_every_s=t.getfloat("export_every_s", d.export_every_s, above=0.0),
-        checkpoint_every_steps=t.getint("checkpoint_every_steps", d.checkpoint_every_steps,
-                                        minval=1, maxval=1_000_000),
+        checkpoint_every_s=t.getfloat("checkpoint_every_s", d.checkpoint_every_s, above=0.0,
+                                      maxval=1e7),
+        memory_every_s=t.getfloat("memory_every_s", d.memory_every_s, above=0.0, maxval=1e7),
+        min_free_mb=t.getfloat("min_free_mb", d.min_free_mb, minval=0.0, maxval=1e7),
         handoff_steps=t.getint("handoff_steps", d.handoff_steps, minval=0, maxval=100_000),
         seed=t.getint("seed", d.seed, minval=0, maxval=2**31 - 1),
         train_threads=t.getint("train_threads", d.train_threads, minval=1, maxval=64),
@@ -388,16 +460,22 @@ def _learn(t: Table) -> LearnConfig:
     return cfg
 
 
+def _audit(t: Table) -> AuditConfig:
+    d = AuditConfig()
+    cfg = AuditConfig(keep_days=t.getfloat("keep_days", d.keep_days, above=0.0, maxval=1e5),
+                      max_mb=t.getfloat("max_mb", d.max_mb, minval=1.0, maxval=1e7))
+    t.check_unused()
+    return cfg
+
+
 def _io(root: Table) -> Any:
     if not root.has("io"):
         return None
-    # firmware_io validates its own table so that pymodbus details stay inside that package.
-    from firmware_io.config import IoConfigError, parse_io_config
+    # firmware_io validates its own table so that pymodbus details stay inside that package;
+    # its IoConfigError is a TableError, which parse_config turns into ConfigError.
+    from firmware_io.config import parse_io_config
 
-    try:
-        return parse_io_config(root.raw("io"), "io")
-    except IoConfigError as e:
-        raise ConfigError(str(e)) from None
+    return parse_io_config(root.raw("io"), "io")
 
 
 def _jets(t: Table, cfg: Config) -> JetsConfig:
@@ -447,7 +525,7 @@ def _jet_lanes(t: Table, io_lanes: int) -> tuple[JetLane, ...]:
                           "[[jets.lanes]] with from_cm, to_cm, io_lane")
     lanes = []
     for i, item in enumerate(raw):
-        lt = Table(item, f"{t.key('lanes')}[{i}]")
+        lt = type(t)(item, f"{t.key('lanes')}[{i}]")
         lane = JetLane(
             from_cm=lt.getfloat("from_cm", minval=-1000.0, maxval=1000.0),
             to_cm=lt.getfloat("to_cm", minval=-1000.0, maxval=1000.0),

@@ -67,11 +67,23 @@ class PredictionLedger:
     afterwards). The pipeline (for the audit log and the prequential score) and `vegbot score`
     both judge through it."""
 
-    def __init__(self) -> None:
-        self._latest: dict[int, PredictionEvent] = {}
+    # Predictions that will never be judged (the second track of a stitched object, a live
+    # prediction finishing after its label, a track that never reaches a label) must not pile up
+    # in a daemon that runs for a year. A label comes seconds after its prediction; this many
+    # outstanding predictions is over half an hour of a busy belt.
+    CAPACITY = 4096
+
+    def __init__(self, capacity: int = CAPACITY) -> None:
+        self.capacity = capacity
+        self._latest: dict[int, PredictionEvent] = {}  # insertion order: oldest first
+        self.forgotten = 0  # predictions dropped unjudged to stay within capacity
 
     def predicted(self, event: PredictionEvent) -> None:
+        self._latest.pop(event["track"], None)
         self._latest[event["track"]] = event
+        while len(self._latest) > self.capacity:
+            del self._latest[next(iter(self._latest))]
+            self.forgotten += 1
 
     def judge(self, track: int, label_t: float) -> PredictionEvent | None:
         """The prediction that counts for `track`'s label made at label_t; forgotten after."""

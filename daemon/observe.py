@@ -28,6 +28,7 @@ class ObserveStats:
     orphans: int = 0  # posterior objects with no anterior origin (never labelled)
     merged: int = 0  # kept objects found inside a merged blob already claimed by a neighbour
     stitched: int = 0  # anterior tracks joined to an earlier track of the same object
+    blind: int = 0  # objects left unlabelled: they passed while the posterior camera was gone
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,16 @@ class Observer:
     # Learned correction to distance_cm from recent matches (a tape-measured distance is rarely
     # exact, and the speed estimate has a small bias).
     _offsets: deque[float] = field(default_factory=lambda: deque(maxlen=9))
+    # Odometer spans (cm) the posterior camera did not see (unplugged, reopening): no object
+    # that passed it then can be called "removed". Bounded: only recent spans can matter.
+    blind_spans: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    # Anterior tracks dropped unlabelled since the last drain_unlabelled().
+    unlabelled: list[TrackSummary] = field(default_factory=list)
+
+    def blind(self, odo_from: float, odo_to: float) -> None:
+        """The posterior camera saw nothing while the belt ran from odo_from to odo_to."""
+        if odo_to > odo_from:
+            self.blind_spans.append((odo_from, odo_to))
 
     def add_anterior(self, track: TrackSummary) -> None:
         for i, other in enumerate(self.pending):
@@ -91,7 +102,7 @@ class Observer:
             return False
         d = math.hypot(a.mark_cm - b.mark_cm, a.across_cm - b.across_cm)
         near = d <= self.cfg.tolerance * min(a.radius_cm, b.radius_cm)
-        return near and _colour_gap(a, b) <= self.cfg.colour_tolerance
+        return near and _chroma_gap(a, b) <= self.cfg.chroma_tolerance
 
     def add_posterior(self, track: TrackSummary) -> None:
         self.posterior.append(_Posterior(track))
@@ -110,27 +121,51 @@ class Observer:
                 labels.append(self._label(a, False, frame, t, match, moved))
                 continue
             if self._due(a):
+                if self._unseen(a):
+                    self.pending.remove(a)
+                    self.unlabelled.append(a)
+                    self.stats.blind += 1
+                    continue
                 labels.append(self._label(a, True, frame, t, None, False))
         self._prune(confirmed)
         return labels
 
     def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
-        best, best_d = None, math.inf
-        for p in self.posterior:
-            if p.claimed or _colour_gap(a, p.track) > self.cfg.colour_tolerance:
-                continue
-            d = self._distance(a, p.track)
-            if d < best_d:
-                best, best_d = p, d
-        if best is not None and best_d <= self.cfg.tolerance * a.radius_cm:
-            return best, False
+        """The paper's match first: the nearest posterior object of the same colour within d of
+        where belt travel puts this one. Once the object is due and none was there, one the
+        worker's hands moved: within the moved tolerance, alike in size, shape and colour
+        together, the nearest in position and look combined."""
+        free = [
+            p
+            for p in self.posterior
+            if not p.claimed and _chroma_gap(a, p.track) <= self.cfg.chroma_tolerance
+        ]
+        near = min(free, key=lambda p: self._distance(a, p.track), default=None)
+        if near is not None and self._distance(a, near.track) <= self.cfg.tolerance * a.radius_cm:
+            return near, False
         if not self._due(a):
             return None, False
-        if best is not None:
-            similar_size = abs(best.track.radius_cm - a.radius_cm) <= 0.35 * a.radius_cm
-            if best_d <= self.cfg.moved_tolerance * a.radius_cm and similar_size:
-                return best, True
+        moved = [
+            (self._distance(a, p.track) / a.radius_cm + self._look_gap(a, p.track), i, p)
+            for i, p in enumerate(free)
+            if self._distance(a, p.track) <= self.cfg.moved_tolerance * a.radius_cm
+            and self._look_gap(a, p.track) <= 1.0
+        ]
+        if moved:
+            return min(moved, key=lambda c: c[:2])[2], True
         return self._covering(a), False
+
+    # A moved object keeps its size and its shape (a turn leaves both), within what segmenting
+    # one object twice differs by: radius 35 %, elongation 40 %.
+    SIZE_TOL = 0.35
+    SHAPE_TOL = 0.4
+
+    def _look_gap(self, a: TrackSummary, p: TrackSummary) -> float:
+        """How unlike two tracks look, in units of each cue's tolerance (<= 1: alike)."""
+        size = abs(math.log(p.radius_cm / a.radius_cm)) / math.log(1 + self.SIZE_TOL)
+        shape = abs(math.log(p.elongation / a.elongation)) / math.log(1 + self.SHAPE_TOL)
+        colour = _chroma_gap(a, p) / self.cfg.chroma_tolerance
+        return max(size, shape, colour)
 
     def _covering(self, a: TrackSummary) -> _Posterior | None:
         """Touching neighbours can merge into one blob behind the worker. A posterior blob much
@@ -147,6 +182,18 @@ class Observer:
         strict match can no longer come, so a looser one may be taken, or none at all."""
         along = self.belt.confirmed_odometer() - a.mark_cm - self.distance_cm - self.offset_cm
         return along > self.posterior_half_view_cm + a.radius_cm + self.settle_cm
+
+    def _unseen(self, a: TrackSummary) -> bool:
+        """Some of its passage through the posterior view fell in a blind span: its absence
+        there proves nothing."""
+        centre = a.mark_cm + self.distance_cm + self.offset_cm
+        lo = centre - self.posterior_half_view_cm - a.radius_cm
+        hi = centre + self.posterior_half_view_cm + a.radius_cm
+        return any(b0 < hi and b1 > lo for b0, b1 in self.blind_spans)
+
+    def drain_unlabelled(self) -> list[TrackSummary]:
+        out, self.unlabelled = self.unlabelled, []
+        return out
 
     def _distance(self, a: TrackSummary, p: TrackSummary) -> float:
         along = p.mark_cm - self.distance_cm - a.mark_cm - self.offset_cm
@@ -197,8 +244,8 @@ class Observer:
         self.posterior = []
 
 
-def _colour_gap(a: TrackSummary, p: TrackSummary) -> float:
-    return math.dist(a.colour, p.colour)
+def _chroma_gap(a: TrackSummary, p: TrackSummary) -> float:
+    return math.dist(a.chroma, p.chroma)
 
 
 def _stitch(first: TrackSummary, second: TrackSummary) -> TrackSummary:

@@ -6,8 +6,8 @@ one base to another except through this module. Four bases:
 - **source_s**: a frame's stamp as its source gave it. A file or folder stamps `index / fps`; a
   live camera (or paced file) stamps `time.monotonic()` minus its own opening time.
 - **run_s** (the pipeline clock, the `t` of every event): source_s moved onto the run's common
-  origin (both cameras share t = 0), plus the frames this camera is known to have lost, so that a
-  recording with gaps keeps belt time.
+  origin (both cameras share t = 0) by `rebase`; a frame a camera lost is a gap in the stamps,
+  never a guessed correction (docs/clock.md).
 - **belt_cm**: belt travel, the odometer of `BeltMotion` as a function of run_s. Positions along
   the belt and the jet schedule are written in it, because it absorbs speed changes and stops.
 - **io_s**: `time.monotonic()`, what `firmware_io.Outputs.pulse(at=)` expects. Live, run_s 0 is
@@ -47,10 +47,6 @@ class Clocks:
         self.fps = fps
         self.belt = belt
         self.io_base = io_base
-
-    def run_s(self, source_s: float, lost_frames: int = 0) -> float:
-        """source_s (already on the run origin) to run_s: frames known lost are added back."""
-        return source_s + lost_frames / self.fps
 
     def belt_cm(self, run_s: float) -> float:
         return self.belt.odometer(run_s)

@@ -15,7 +15,7 @@ def test_version_1_log_gains_the_jets_columns_and_keeps_its_rows(tmp_path: Path)
     con.executescript(SCHEMA + "PRAGMA user_version=1;")  # the version-1 table as shipped
     con.execute("INSERT INTO runs (started) VALUES (1.0)")
     con.execute("INSERT INTO objects (run, track, label_t, label_frame, removed, moved, "
-                "labelled_at) VALUES (1, 9, 1.0, 30, 1, 0, 1.0)")
+                "labelled_at) VALUES (1, 9, 1.0, 30, 1, 0, ?)", (time.time(),))
     con.commit()
     con.close()
     audit = AuditLog(db)

@@ -54,15 +54,15 @@ def test_lanes_are_sorted_spans_on_io_lanes(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("jets", "needle"),
     [
-        ('mode = "fire"', "jets.mode: 'fire' is not one of"),
+        ('mode = "fire"', 'jets.mode: "fire" (a string) is not one of'),
         ('mode = "assist"', "jets.distance_cm: required key is missing"),
-        ('mode = "assist"\ndistance_cm = 120.0', "jets.distance_cm: 120 is above the maximum 90"),
+        ('mode = "assist"\ndistance_cm = 120.0', "jets.distance_cm: 120 is out of range (0..90]"),
         ('mode = "assist"\ndistance_cm = 40\ndistnce_cm = 4', "jets.distnce_cm: unknown key"),
         ('distance_cm = 40\naudit_fraction = 1.5', "jets.audit_fraction"),
         ('distance_cm = 40\npulse_min_ms = 80', "jets.pulse_min_ms: 80 is above pulse_max_ms"),
-        ('distance_cm = 40\npulse_max_ms = 900', "jets.pulse_max_ms: 900 is above the maximum"),
+        ('distance_cm = 40\npulse_max_ms = 900', "jets.pulse_max_ms: 900 is out of range"),
         ("distance_cm = 40\n[[jets.lanes]]\nfrom_cm = 0\nto_cm = 5\nio_lane = 7",
-         "jets.lanes[0].io_lane: 7 is above the maximum 3"),
+         "jets.lanes[0].io_lane: 7 is out of range 0..3"),
         ("distance_cm = 40\n[[jets.lanes]]\nfrom_cm = 5\nto_cm = 0\nio_lane = 0",
          "jets.lanes[0].to_cm: 0 must be above from_cm 5"),
         ("distance_cm = 40\n[[jets.lanes]]\nfrom_cm = 0\nto_cm = 5\nio_lane = 0\n"

@@ -32,12 +32,6 @@ def test_rebase_makes_a_new_frame_and_leaves_the_old_one() -> None:
     assert rebase(f, None, 100.0) is f  # an index-stamped source is already on the run base
 
 
-def test_lost_frames_are_added_back_to_the_run_clock() -> None:
-    c = Clocks(30.0, BeltMotion(50.0))
-    assert c.run_s(1.0, 0) == 1.0
-    assert c.run_s(1.0, 3) == pytest.approx(1.1)
-
-
 def test_io_clock_is_the_run_clock_offset_by_its_monotonic_origin() -> None:
     c = Clocks(30.0, BeltMotion(50.0), io_base=5000.0)
     assert c.io_s(2.5) == 5002.5

@@ -1,3 +1,5 @@
+import pytest
+
 from daemon.config import TrackConfig
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.detect import Blob
@@ -43,7 +45,7 @@ def test_a_stop_keeps_the_track():
     assert len(finished) == 1 and finished[0].hits == len(xs)
 
 
-def test_clipped_entry_is_placed_from_the_full_view_and_slivers_are_dropped():
+def test_clipped_entry_is_placed_from_the_full_view_even_with_its_centre_outside():
     # A 42 px square (circumscribing radius 30) entering at 15 px per frame: true centres
     # -20, -5, 10, 25, 40, ...; while it is cut by the image edge, the box covers only the part
     # in view and its centre is wrong.
@@ -55,8 +57,10 @@ def test_clipped_entry_is_placed_from_the_full_view_and_slivers_are_dropped():
         frames.append([b])
     dets, _, _, _ = run(frames, speed=37.5)
     by_frame = {d["frame"]: d["cx"] for d in dets}
-    assert 0 not in by_frame and 1 not in by_frame  # centre outside the image: no detection
-    assert abs(by_frame[2] - 10) < 1.5 and abs(by_frame[3] - 25) < 1.5
+    # Frames 0 and 1: centre outside the image, yet part of the object is in view: a detection
+    # of it, placed where it is, on the one track the object has.
+    assert all(abs(by_frame[f] - x) < 1.5 for f, x in enumerate(true))
+    assert len({d["track"] for d in dets}) == 1
 
 
 def test_clipped_object_parked_at_the_edge_is_placed_by_its_own_edge():
@@ -86,17 +90,15 @@ def test_missed_frames_within_the_limit_do_not_split_a_track():
     assert len(finished) == 1 and finished[0].hits == 18
 
 
-def test_a_frame_missing_from_a_recording_is_measured_from_the_belt():
+def test_a_gap_in_the_stamps_is_followed_by_belt_travel():
+    # The camera lost frame 8: the next frame's stamp is two periods on, and the objects two belt
+    # steps on. Prediction by travel over the stamped time keeps both tracks whole.
     belt = BeltMotion(37.5)  # 15 px per frame at 12 px/cm
     geom = BeltFrame("+x", PPC, 640, 480)
     tr = Tracker("anterior", TrackConfig(), geom, belt)
-    xs = [100 + 15 * f for f in range(8)]
-    for f, x in enumerate(xs):
+    for f in [*range(8), *range(9, 16)]:
+        x = 100 + 15 * f
         up = tr.update(f, f / 30, [blob(x, 150), blob(x - 60, 330)])
         belt.advance(f / 30, up.speed_samples)
-    # The next written frame shows the objects two belt steps on: one frame was lost.
-    nxt = [blob(xs[-1] + 30, 150), blob(xs[-1] - 30, 330)]
-    assert tr.skipped_frames(8 / 30, nxt, 1 / 30) == 1
-    # One belt step on: nothing lost; a jostled object alone proves nothing.
-    assert tr.skipped_frames(8 / 30, [blob(xs[-1] + 15, 150), blob(xs[-1] - 45, 330)], 1 / 30) == 0
-    assert tr.skipped_frames(8 / 30, [blob(xs[-1] + 22, 150), blob(xs[-1] - 45, 330)], 1 / 30) == 0
+    assert len(tr.active) == 2 and all(len(t.obs) == 15 for t in tr.active)
+    assert belt.speed_cm_s == pytest.approx(37.5)

@@ -37,6 +37,7 @@ Start here:
                                                 Table I's errors sorted into kinds
   vegbot run --config vegbot.toml --state-dir DIR
                                                 the live daemon under systemd (observe mode)
+  vegbot audit hourly --since 7d                the audit log: last, hourly, models, export
   vegbot io status --config vegbot.toml         check the Modbus jet outputs
   vegbot io pulse --config vegbot.toml --lane 0 fire one jet to check the wiring
 
@@ -69,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_curves(sub)
     add_sweep(sub)
     add_errors(sub)
+    from daemon.cli.audit import add_subcommand as add_audit
+
+    add_audit(sub)
     return parser
 
 

@@ -20,8 +20,10 @@ trying the daemon without webcams; when the footage ends, the daemon stops (exit
 
 Under systemd (Type=notify) it sends READY=1 once both cameras deliver, WATCHDOG=1 while
 frames are being processed, and STATUS= lines; it logs to the journal. It stops cleanly on
-SIGTERM or SIGINT. A camera that stops delivering ends the run with exit 66 after everything
-decided so far is written; a bad config exits 78 (not restarted by the unit)."""
+SIGTERM or SIGINT. A webcam that stops delivering (unplugged) is reopened by its stable
+/dev/v4l/by-id/ or by-path/ name, with backoff, while the other camera goes on; STATUS= and the
+journal name it, and objects it missed get no label. A webcam missing at start exits 66; a bad
+config exits 78 (not restarted by the unit)."""
 
 
 class UsageError(VegbotError):
@@ -45,12 +47,26 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def check_unit_grants(io: object, path: str) -> None:
+    from daemon.errors import ConfigError
+    from firmware_io.config import IoConfig, IoConfigError, check_realtime_grantable
+
+    assert isinstance(io, IoConfig)
+    try:
+        check_realtime_grantable(io)
+    except IoConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from daemon.config import load_config
 
     # The config is checked before anything else is opened or logged, so a bad one costs one
     # line on stderr and exit 78.
     cfg = load_config(args.config)
+    if cfg.io is not None and os.environ.get("INVOCATION_ID"):
+        # Started by systemd: this process' RLIMIT_RTPRIO is the unit's LimitRTPRIO=.
+        check_unit_grants(cfg.io, args.config)
     state = args.state_dir or os.environ.get("STATE_DIRECTORY", "").split(":")[0]
     if not state:
         raise UsageError("--state-dir is required outside systemd (no $STATE_DIRECTORY)")

@@ -27,10 +27,11 @@ from daemon.jets.live import LiveJets, open_jet_outputs
 from daemon.runtime.audit import AuditLog, AuditRow
 from daemon.runtime.pipeline import CAMERAS, JudgedLabel, Output, Pipeline, build_pipeline
 from daemon.runtime.sd_notify import Notifier, watchdog_interval
-from daemon.sources.capture import Capture
+from daemon.sources.capture import Capture, outages_text
 from daemon.sources.merge import EndOfStreams, Merger
 from daemon.sources.paced import PacedFileSource
-from daemon.sources.source import FrameSource, V4L2Source
+from daemon.sources.reopen import ReopeningCamera
+from daemon.sources.source import FrameSource
 
 log = logging.getLogger("vegbot.live")
 
@@ -39,19 +40,25 @@ TRUST_LOG_S = 60.0  # how often the jets' state goes to the journal
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
-JOIN_S = 10.0  # longest wait for a thread at shutdown (systemd's stop timeout is longer)
+# systemd/vegbot.service has TimeoutStopSec=20: the threads (the learner's last checkpoint
+# included, daemon/learn/process.py STOP_TIMEOUT_S) get this long together, which leaves a few
+# seconds to commit the audit log's queued rows and close it, last.
+STOP_BUDGET_S = 14.0
 
 
 class AuditError(VegbotError):
     exit_code = EX_IOERR
 
 
-def open_live_source(source: str, fps: float) -> FrameSource:
+def open_live_source(
+    source: str, fps: float, camera: str = "", timestamps: str | None = None
+) -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
-    otherwise recorded footage played at its real rate."""
+    reopened by its stable name if it is lost; otherwise recorded footage played at its real
+    rate."""
     if source.startswith("/dev/") or source.isdigit():
-        return V4L2Source(source, fps)
-    return PacedFileSource(source, fps)
+        return ReopeningCamera(source, fps, camera=camera)
+    return PacedFileSource(source, fps, timestamps)
 
 
 @dataclass
@@ -164,6 +171,7 @@ class LiveDaemon:
         self.started = False  # from here on the capture threads own (and close) the sources
         self._watchdog_s = watchdog_interval()
         self._pinged_frames = 0
+        self._polls_at_ping = 0
         self._next_ping = 0.0
         self._status_at = (time.monotonic(), 0)
 
@@ -206,12 +214,15 @@ class LiveDaemon:
 
     def _maybe_ping(self) -> None:
         # Only a loop that has processed frames since the last ping earns one: a hung pipeline
-        # or a stuck merge then gets the unit restarted by systemd.
+        # or a stuck merge then gets the unit restarted by systemd. While a camera is being
+        # reopened, the merge loop turning is progress enough (both may be gone).
         frames, now = self.processor.stats.frames, time.monotonic()
+        polls = self.merger.polls
         if not self.ready or self._watchdog_s is None or now < self._next_ping:
             return
-        if frames > self._pinged_frames:
-            self._pinged_frames = frames
+        waiting = bool(self.merger.gone()) and polls > self._polls_at_ping
+        if frames > self._pinged_frames or waiting:
+            self._pinged_frames, self._polls_at_ping = frames, polls
             self._next_ping = now + self._watchdog_s
             self.notifier.watchdog()
 
@@ -230,6 +241,14 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+            state = learning.learner.state
+            if state != "running" or st.restarts:
+                line += f"; learner {state}, {st.restarts} restarts"
+                if st.labels_dropped:
+                    line += f", {st.labels_dropped} labels dropped"
+        gone = outages_text(self.captures)
+        if gone:
+            line += f"; {gone}"
         if self.jets is not None and self.jets.cfg.jets.mode != "observe":
             line += "; " + self.processor.pipe.jets.status()
         return line
@@ -243,10 +262,13 @@ class LiveDaemon:
         # about half a second) would be pushed out of the full queues and counted as dropped.
         for cap in self.captures.values():
             cap.stop()
+        deadline = time.monotonic() + STOP_BUDGET_S
         self.processor.stop.set()
-        self.processor.thread.join(JOIN_S)
+        self.processor.thread.join(max(0.1, deadline - time.monotonic()))
+        if self.processor.thread.is_alive():
+            log.error("processing thread did not finish its flush in %.0f s", STOP_BUDGET_S)
         for cap in self.captures.values():
-            if not cap.join(JOIN_S):
+            if not cap.join(max(0.1, deadline - time.monotonic())):
                 log.warning("%s: capture thread did not stop", cap.source.name)
         s = self.processor.stats
         queue_drops = ", ".join(f"{c.dropped} {n}" for n, c in self.captures.items())
@@ -272,7 +294,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     daemon: LiveDaemon | None = None
     outputs = None
     try:
-        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
+        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
@@ -303,7 +325,9 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     try:
         for name in CAMERAS:
             path = cfg.resolve_source(getattr(cfg.cameras, name).source)
-            sources[name] = open_live_source(path, cfg.cameras.fps)
+            sources[name] = open_live_source(
+                path, cfg.cameras.fps, name, cfg.timestamps_of(name)
+            )
     except BaseException:
         for src in sources.values():
             src.close()
@@ -318,9 +342,6 @@ def _close(
     notifier: Notifier | None,
     started: bool,
 ) -> None:
-    if audit is not None:
-        audit.close()
-        log.info("%s: %d objects recorded", audit.path, audit.written)
     if events is not None:
         events.close()
     if notifier is not None:
@@ -328,6 +349,9 @@ def _close(
     if not started:  # otherwise each capture thread has closed its own source
         for src in sources.values():
             src.close()
+    if audit is not None:  # last: every label decided before the stop reaches it
+        audit.close()
+        log.info("%s: %d objects recorded", audit.path, audit.written)
 
 
 class _stop_on_signals:

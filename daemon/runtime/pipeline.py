@@ -9,6 +9,7 @@ each stage knows nothing of the others.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,9 @@ from daemon.vision.detect import Detector
 from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
+# A posterior gap longer than this (camera unplugged and reopened, or stalled) makes its span of
+# belt blind to the observer. Longer than a queue's worth of dropped frames (~0.27 s live).
+GAP_S = 0.5
 
 
 @dataclass
@@ -104,7 +108,6 @@ class Pipeline:
     frames: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     detections: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
     track_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
-    skipped: dict[str, int] = field(default_factory=dict)  # frames each camera lost, as measured
     ledger: PredictionLedger = field(default_factory=PredictionLedger)
 
     def __post_init__(self) -> None:
@@ -114,6 +117,7 @@ class Pipeline:
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
+        self._last_posterior_odo: float | None = None
         self.observer = Observer(
             self.cfg.observe,
             self.cfg.cameras.distance_cm,
@@ -145,23 +149,23 @@ class Pipeline:
             self.observer.posterior_half_view_cm = cam.geom.half_view_cm()
         return cam
 
-    def clock(self, name: str, frame: Frame) -> float:
-        """The frame's time on the pipeline clock: its stamp plus the frames this camera is
-        known to have lost (see Tracker.skipped_frames)."""
-        return self.clocks.run_s(frame.t, self.skipped.get(name, 0))
+    @staticmethod
+    def clock(frame: Frame) -> float:
+        """The frame's time on the pipeline clock: its capture stamp (live) or what the recording
+        says (index / fps, or its timestamps file), never corrected by a guess. A frame a camera
+        lost is a gap in the stamps; a recording that hides its gaps must carry timestamps."""
+        return frame.t
 
     def process(self, name: str, frame: Frame) -> Output:
         """One frame of one camera; frames must arrive in time order across both cameras."""
         cam = self._camera(name, frame)
         self.frames[name] += 1
         moving = self.belt.speed_cm_s >= self.cfg.detect.freeze_below_cm_s
+        t = self.clock(frame)
         blobs = cam.detector.detect(frame.image, learn=moving)
         if blobs is None:
-            self.belt.advance(self.clock(name, frame), [])
+            self.belt.advance(t, [])
             return Output()
-        lost = cam.tracker.skipped_frames(self.clock(name, frame), blobs, 1 / self.cfg.cameras.fps)
-        self.skipped[name] = self.skipped.get(name, 0) + lost
-        t = self.clock(name, frame)
         crops = None
         if name == "anterior":
             size = self.cfg.crops.size
@@ -176,8 +180,13 @@ class Pipeline:
                 self.learning.on_anterior_frame(frame.index, t)
         self._finished(update.finished, frame.index, t)
         if name == "posterior":
+            self._posterior_gap(t)
             self._last_posterior = (frame.index, t)
             out += self._labelled(self.observer.update(frame.index, t))
+            for track in self.observer.drain_unlabelled():
+                # Left unlabelled (it passed while the posterior camera was gone): its
+                # prediction is never judged; judging it now with no label forgets it.
+                self.ledger.judge(track.id, -math.inf)
         out += self._predictions()
         out.events += self._jets(out.events, t)
         return out
@@ -185,6 +194,13 @@ class Pipeline:
     def _jets(self, events: list[Event], t: float) -> list[Event]:
         alive = None if self.learning is None else self.learning.learner.alive
         return list(self.jets.step(events, self._last_anterior[0], t, alive))
+
+    def _posterior_gap(self, t: float) -> None:
+        odo = self.belt.odometer(t)
+        last = self._last_posterior_odo
+        if last is not None and t - self._last_posterior[1] > GAP_S:
+            self.observer.blind(last, odo)
+        self._last_posterior_odo = odo
 
     def _labelled(self, labels: list[Label]) -> Output:
         out = Output()
@@ -226,6 +242,8 @@ class Pipeline:
                 self.detections[name] += len(update.detections)
                 last = self._last_anterior if name == "anterior" else self._last_posterior
                 self._finished(update.finished, *last)
+        # Every posterior track is finished now: no verdict has to wait for one to settle.
+        self.observer.settle_cm = 0.0
         out += self._labelled(self.observer.update(*self._last_posterior))
         self.observer.finish()
         out += self._predictions()

@@ -27,26 +27,33 @@ class Track:
         self.frames[camera].append([frame, round(cx, 1), round(cy, 1), round(radius, 1)])
 
 
-def scene_toml(g: Geometry, fps: float) -> str:
+def scene_toml(g: Geometry, fps: float, timestamps: bool = False) -> str:
+    """timestamps: name each camera's timestamps file (its frames have gaps the video hides)."""
     def roi() -> str:
         return "[" + ", ".join(str(v) for v in g.roi) + "]"
 
     return (
         "# Written by `vegbot simulate`; nominal settings of the simulated belt.\n"
         "[belt]\n"
-        f"speed_cm_s = {g.speed_cm_s:.1f}\n"
-        'direction = "+x"\n'
+        f"speed_cm_s = {float(g.speed_cm_s)!r}\n"
+        f'direction = "{g.direction}"\n'
         "[cameras]\n"
         f"fps = {float(fps)!r}\n"
-        f"distance_cm = {g.distance_cm:.1f}\n"
-        f"px_per_cm = {g.px_per_cm:.1f}\n"
+        f"distance_cm = {float(g.distance_cm)!r}\n"
+        f"px_per_cm = {float(g.px_per_cm)!r}\n"
         "[cameras.anterior]\n"
         'source = "anterior.mp4"\n'
-        f"roi = {roi()}  # belt band, x0 y0 x1 y1 px\n"
+        + (f'timestamps = "{stamps_name("anterior")}"\n' if timestamps else "")
+        + f"roi = {roi()}  # belt band, x0 y0 x1 y1 px\n"
         "[cameras.posterior]\n"
         'source = "posterior.mp4"\n'
-        f"roi = {roi()}\n"
+        + (f'timestamps = "{stamps_name("posterior")}"\n' if timestamps else "")
+        + f"roi = {roi()}\n"
     )
+
+
+def stamps_name(camera: str) -> str:
+    return f"{camera}.timestamps.txt"
 
 
 def write_text_atomic(path: Path, text: str) -> None:

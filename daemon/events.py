@@ -47,7 +47,18 @@ class PredictionEvent(TypedDict):
     model: int  # version of the model that made it; 0 = none served yet
 
 
-Event = DetectionEvent | LabelEvent | PredictionEvent
+class RejectEvent(TypedDict):
+    type: Literal["reject"]
+    track: int  # the anterior track fired at
+    lane: int  # the [io] lane (the first, when the object spans two)
+    t_fire: float  # when the coil goes on, run seconds (the clock of every `t`)
+    lanes: list[int]  # ours: every lane fired
+    ms: float  # ours: pulse width
+    frame: int  # ours: the anterior frame when the pulse was scheduled
+    t: float
+
+
+Event = DetectionEvent | LabelEvent | PredictionEvent | RejectEvent
 
 
 class PredictionLedger:

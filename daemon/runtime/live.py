@@ -23,6 +23,7 @@ from typing import Any
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
+from daemon.jets.live import LiveJets, open_jet_outputs
 from daemon.runtime.audit import AuditLog, AuditRow
 from daemon.runtime.pipeline import CAMERAS, JudgedLabel, Output, Pipeline, build_pipeline
 from daemon.runtime.sd_notify import Notifier, watchdog_interval
@@ -35,6 +36,7 @@ from daemon.sources.source import FrameSource
 log = logging.getLogger("vegbot.live")
 
 STATUS_S = 2.0  # how often STATUS= is refreshed
+TRUST_LOG_S = 60.0  # how often the jets' state goes to the journal
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
@@ -71,9 +73,11 @@ class Processor:
     """The processing thread: merged frames through the pipeline; labels to audit/events/log."""
 
     def __init__(
-        self, pipe: Pipeline, merger: Merger, audit: AuditLog, events: EventWriter
+        self, pipe: Pipeline, merger: Merger, audit: AuditLog, events: EventWriter,
+        jets: LiveJets | None = None,
     ) -> None:
         self.pipe = pipe
+        self.jets = jets
         self.merger = merger
         self.audit = audit
         self.events = events
@@ -132,6 +136,7 @@ class Processor:
                 labelled_at=time.time(),
                 prediction=pred["p_remove"] if served and pred is not None else None,
                 model_version=str(pred["model"]) if served and pred is not None else None,
+                **(self.jets.audit_fields(tr.id) if self.jets is not None else {}),
             )
         )
         verdict = "removed by the worker" if label.removed else "kept"
@@ -153,11 +158,13 @@ class LiveDaemon:
         audit: AuditLog,
         events: EventWriter,
         notifier: Notifier,
+        jets: LiveJets | None = None,
     ) -> None:
         self.wake = threading.Condition()
         self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
         self.merger = Merger(self.captures, self.wake)
-        self.processor = Processor(pipe, self.merger, audit, events)
+        self.jets = jets
+        self.processor = Processor(pipe, self.merger, audit, events, jets)
         self.audit = audit
         self.notifier = notifier
         self.ready = False
@@ -170,6 +177,8 @@ class LiveDaemon:
 
     def run(self, stop: threading.Event) -> None:
         base = time.monotonic()
+        if self.jets is not None:
+            self.jets.start(base)
         self.started = True
         for cap in self.captures.values():
             cap.start(base)
@@ -178,6 +187,7 @@ class LiveDaemon:
         # tenth of the watchdog interval later than due.
         tick = min((self._watchdog_s or 1.0) / 5, 0.2)
         next_status = time.monotonic() + STATUS_S
+        next_trust = time.monotonic() + TRUST_LOG_S
         try:
             while self.processor.thread.is_alive() and not stop.wait(tick):
                 self._maybe_ready()
@@ -185,6 +195,9 @@ class LiveDaemon:
                 if time.monotonic() >= next_status:
                     self.notifier.status(self.status_line())
                     next_status += STATUS_S
+                if self.jets is not None and time.monotonic() >= next_trust:
+                    self.jets.log_trust()
+                    next_trust += TRUST_LOG_S
                 if self.audit.error:
                     raise AuditError(self.audit.error)
         finally:
@@ -234,7 +247,11 @@ class LiveDaemon:
                 if st.labels_dropped:
                     line += f", {st.labels_dropped} labels dropped"
         gone = outages_text(self.captures)
-        return f"{line}; {gone}" if gone else line
+        if gone:
+            line += f"; {gone}"
+        if self.jets is not None and self.jets.cfg.jets.mode != "observe":
+            line += "; " + self.processor.pipe.jets.status()
+        return line
 
     def dropped(self) -> int:
         return sum(c.dropped for c in self.captures.values()) + self.merger.stats.late
@@ -275,6 +292,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     sources = _open_sources(cfg)
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
+    outputs = None
     try:
         audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
         events = EventWriter(events_path)
@@ -286,7 +304,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
         pipe = build_pipeline(cfg, state_dir, resume=True, deterministic=False)
         if pipe.learning is not None:
             log.info("learner process %d started", pipe.learning.learner.pid)
-        daemon = LiveDaemon(pipe, sources, audit, events, notifier)
+        outputs = open_jet_outputs(cfg)
+        daemon = LiveDaemon(pipe, sources, audit, events, notifier, LiveJets(pipe, outputs))
         stop = threading.Event()
         with _stop_on_signals(stop) as signals:
             daemon.run(stop)
@@ -296,6 +315,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
             log.info("all footage played")
         return 0
     finally:
+        if outputs is not None:
+            outputs.close()  # all off, whatever else failed
         _close(sources, audit, events, notifier, daemon is not None and daemon.started)
 
 

@@ -16,9 +16,11 @@ from pathlib import Path
 
 from daemon.config import Config, DetectConfig, Point, TrackConfig
 from daemon.events import Event, PredictionEvent, PredictionLedger
+from daemon.jets.stage import JetStage
 from daemon.learn.stage import LearningStage
 from daemon.observe import Label, Observer
 from daemon.sources.source import Frame
+from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
@@ -100,6 +102,7 @@ class Pipeline:
     cfg: Config
     learning: LearningStage | None = None
     belt: BeltMotion = field(init=False)
+    clocks: Clocks = field(init=False)
     observer: Observer = field(init=False)
     cameras: dict[str, Camera] = field(default_factory=dict)
     frames: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
@@ -109,6 +112,8 @@ class Pipeline:
 
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
+        self.clocks = Clocks(self.cfg.cameras.fps, self.belt)
+        self.jets = JetStage(self.cfg, self.clocks)
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
@@ -183,7 +188,12 @@ class Pipeline:
                 # prediction is never judged; judging it now with no label forgets it.
                 self.ledger.judge(track.id, -math.inf)
         out += self._predictions()
+        out.events += self._jets(out.events, t)
         return out
+
+    def _jets(self, events: list[Event], t: float) -> list[Event]:
+        alive = None if self.learning is None else self.learning.learner.alive
+        return list(self.jets.step(events, self._last_anterior[0], t, alive))
 
     def _posterior_gap(self, t: float) -> None:
         odo = self.belt.odometer(t)
@@ -197,7 +207,9 @@ class Pipeline:
         for label in labels:
             out.events.append(label.event())
             out.labels.append(JudgedLabel(label, self.ledger.judge(label.track.id, label.t)))
-            if self.learning is not None:
+            # A label the jets may have caused never trains (daemon/jets/stage.py).
+            trainable = self.jets.on_label(label.track.id, label.removed, label.t)
+            if trainable and self.learning is not None:
                 self.learning.on_label(label.track, label.removed)
         return out
 
@@ -213,6 +225,7 @@ class Pipeline:
         for tr in tracks:
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
+                self.jets.on_track(tr)
                 if self.learning is not None:
                     self.learning.predict(tr, frame, t)
                 self.observer.add_anterior(tr)
@@ -235,4 +248,5 @@ class Pipeline:
         self.observer.finish()
         out += self._predictions()
         out += self._predictions(final=True)
+        self.jets.flush()
         return out

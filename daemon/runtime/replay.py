@@ -63,6 +63,7 @@ class ReplaySummary:
     speed_cm_s: float
     offset_cm: float
     learning: LearningSummary | None = None
+    jets: str | None = None  # the jets' state at the end; None in observe mode
 
     @property
     def fps(self) -> float:
@@ -85,7 +86,8 @@ class ReplaySummary:
             f"unexplained   {self.orphans} posterior objects with no anterior origin",
             f"belt          {self.speed_cm_s:.1f} cm/s at the end; distance correction "
             f"{self.offset_cm:+.1f} cm",
-        ] + (self.learning.lines() if self.learning else [])
+        ] + (self.learning.lines() if self.learning else []) + (
+            [f"jets          {self.jets}"] if self.jets else [])
 
 
 class GapCounter:
@@ -217,4 +219,5 @@ def _replay(
         speed_cm_s=pipe.belt.speed_cm_s,
         offset_cm=pipe.observer.offset_cm,
         learning=learned,
+        jets=None if cfg.jets.mode == "observe" else pipe.jets.status(),
     )

@@ -10,10 +10,10 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import replace
 from typing import Any
 
 from daemon.sources.source import Frame, FrameSource
+from daemon.timebase import rebase
 
 log = logging.getLogger("vegbot.capture")
 
@@ -82,12 +82,7 @@ class Capture:
             self.source.close()
 
     def _rebase(self, frame: Frame) -> Frame:
-        origin = clock_origin(self.source)
-        if origin is not None and self._base is not None:
-            # The same stamp, counted from the run's origin instead of the camera's: a new
-            # frame, not an edited one (a frame's time is never changed once taken).
-            return replace(frame, t=frame.t + origin - self._base)
-        return frame
+        return rebase(frame, clock_origin(self.source), self._base)
 
     def _put(self, frame: Frame) -> None:
         with self._wake:

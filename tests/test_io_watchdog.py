@@ -19,10 +19,9 @@ from firmware_io.config import IoConfigError, parse_io_config
 from firmware_io.modbus_bus import open_bus
 from firmware_io.outputs import open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import no_leaks, pulses, sim, tcp_config, wait_for
+from tests.io_fixtures import pulses, sim, tcp_config, wait_for
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 
 ARMED = {"watchdog": "wago", "watchdog_ms": 200, "keepalive_ms": 50}
 

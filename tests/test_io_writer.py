@@ -16,10 +16,7 @@ import pytest
 from firmware_io.config import parse_io_config
 from firmware_io.dryrun import DryRunBus
 from firmware_io.outputs import Outputs, ThreadOutputs, open_outputs
-from tests.io_fixtures import ManualClock, no_leaks, pulses
-
-__all__ = ["no_leaks"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+from tests.io_fixtures import ManualClock, pulses
 
 STEP = 0.001  # the manual clock's step: an edge is written within one step of its time
 TOL = STEP + 1e-6

@@ -184,7 +184,7 @@ class IoProcess:
             silent_since = silent_since or now
             if now - silent_since >= _SILENT_S and proc.poll() is None:
                 log.error("I/O process %d has not answered for %.0f s; killing it",
-                          proc.pid, now - silent_since, extra={"io_event": "io_process_hung"})
+                          proc.pid, now - silent_since, extra={"IO_EVENT": "io_process_hung"})
                 proc.kill()
                 silent_since = None
 
@@ -271,7 +271,7 @@ class IoProcess:
             log.error("I/O process %d exited unexpectedly (code %s); restarting it in %.1f s; "
                       "a coil it left on is the module watchdog's (%s)", proc.pid, rc, backoff,
                       self._last.get("module_watchdog", "unknown"),
-                      extra={"io_event": "io_process_died"})
+                      extra={"IO_EVENT": "io_process_died"})
             time.sleep(backoff)
             backoff = min(backoff * 2, _RESTART_MAX_S)
             with self._lock:
@@ -328,7 +328,7 @@ def _reemit(d: dict[str, Any], pid: int) -> None:
         **d.get("extra", {}), "name": d["name"], "levelno": d["levelno"],
         "levelname": d["levelname"], "msg": d["msg"], "args": None, "created": created,
         "msecs": (created - int(created)) * 1000, "exc_text": d.get("exc_text"),
-        "io_pid": pid,
+        "IO_PID": pid,
     })
     lg.handle(rec)
 

@@ -180,15 +180,19 @@ def test_labels_held_for_a_dead_learner_are_bounded_oldest_dropped() -> None:
     assert [m[:2] for m in got] == [("label", 2), ("label", 3), ("label", 4)]
 
 
-def test_live_caches_keep_only_tracks_the_observer_may_still_label() -> None:
+def test_live_keeps_predictions_only_of_tracks_the_observer_may_still_label() -> None:
     from types import SimpleNamespace
 
+    from daemon.events import PredictionLedger
     from daemon.runtime.live import Processor
 
+    ledger = PredictionLedger()
+    for track in (3, 7, 8):  # 8: stitched into 7; 3: its prediction came after its label
+        ledger.predicted({"type": "prediction", "track": track, "frame": 1, "t": 0.0,
+                          "p_remove": 0.5, "model": 1})
     proc = Processor.__new__(Processor)
     pending = [SimpleNamespace(id=7), SimpleNamespace(id=9)]
     proc.pipe = SimpleNamespace(observer=SimpleNamespace(pending=pending),  # type: ignore[assignment]
-                                summaries={7: "a", 8: "stitched into 7", 9: "c"})
-    proc.predictions = {7: {}, 8: {}, 3: {}}  # 3: its prediction came after its label
+                                ledger=ledger)
     proc._forget_unlabellable()
-    assert set(proc.pipe.summaries) == {7, 9} and set(proc.predictions) == {7}
+    assert set(ledger.unlabelled()) == {7}

@@ -9,6 +9,7 @@ each stage knows nothing of the others.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,9 @@ from daemon.vision.detect import Detector
 from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
+# A posterior gap longer than this (camera unplugged and reopened, or stalled) makes its span of
+# belt blind to the observer. Longer than a queue's worth of dropped frames (~0.27 s live).
+GAP_S = 0.5
 
 
 @dataclass
@@ -109,6 +113,7 @@ class Pipeline:
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
+        self._last_posterior_odo: float | None = None
         self.observer = Observer(
             self.cfg.observe,
             self.cfg.cameras.distance_cm,
@@ -171,10 +176,22 @@ class Pipeline:
                 self.learning.on_anterior_frame(frame.index, t)
         self._finished(update.finished, frame.index, t)
         if name == "posterior":
+            self._posterior_gap(t)
             self._last_posterior = (frame.index, t)
             out += self._labelled(self.observer.update(frame.index, t))
+            for track in self.observer.drain_unlabelled():
+                # Left unlabelled (it passed while the posterior camera was gone): its
+                # prediction is never judged; judging it now with no label forgets it.
+                self.ledger.judge(track.id, -math.inf)
         out += self._predictions()
         return out
+
+    def _posterior_gap(self, t: float) -> None:
+        odo = self.belt.odometer(t)
+        last = self._last_posterior_odo
+        if last is not None and t - self._last_posterior[1] > GAP_S:
+            self.observer.blind(last, odo)
+        self._last_posterior_odo = odo
 
     def _labelled(self, labels: list[Label]) -> Output:
         out = Output()

@@ -70,6 +70,16 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         default=0.5,
         help="Table II: predict removed when p_remove >= this (default 0.5)",
     )
+    p.add_argument(
+        "--size",
+        metavar="WxH",
+        help="image size for the centre-in-view score, where the truth has no width/height",
+    )
+    p.add_argument(
+        "--per-minute",
+        action="store_true",
+        help="also print label accuracy for each minute of belt (a drifting clock shows here)",
+    )
     p.set_defaults(func=cmd_score)
 
     p = sub.add_parser(
@@ -144,7 +154,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_score(args: argparse.Namespace) -> int:
-    from daemon.evaluate.score import score
+    from dataclasses import asdict
+
+    from daemon.evaluate.score import label_minutes, score
     from daemon.evaluate.truth import load_truth
     from daemon.events import read_events
 
@@ -157,18 +169,38 @@ def cmd_score(args: argparse.Namespace) -> int:
         )
     if not 0.0 <= args.threshold <= 1.0:
         raise ConfigError(f"--threshold must be between 0 and 1, not {args.threshold:g}")
+    truth, events = load_truth(args.truth), read_events(args.events)
     result = score(
-        load_truth(args.truth),
-        read_events(args.events),
+        truth,
+        events,
         after_minute=args.after_minute,
         until_minute=args.until_minute,
         threshold=args.threshold,
+        size=_size(args.size),
     )
+    minutes = label_minutes(truth, events) if args.per_minute else []
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2))
+        d = result.as_dict()
+        if args.per_minute:
+            d["label_minutes"] = [{**asdict(m), "accuracy": m.accuracy} for m in minutes]
+        print(json.dumps(d, indent=2))
     else:
         print("\n".join(result.lines()))
+        for i, m in enumerate(minutes):
+            print(
+                f"  minute {i:>3}: {100 * m.accuracy:6.2f}% of {m.judged} objects "
+                f"({m.unlabelled} unlabelled, {m.spurious} labels on non-objects)"
+            )
     return 0
+
+
+def _size(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    w, sep, h = text.lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+        raise ConfigError(f"--size must be WIDTHxHEIGHT in pixels (e.g. 640x480), not {text!r}")
+    return int(w), int(h)
 
 
 def cmd_detect(args: argparse.Namespace) -> int:

@@ -15,7 +15,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from daemon.errors import SourceError
 from daemon.sources.capture import clock_origin
@@ -118,8 +118,7 @@ class ReopeningCamera(FrameSource):
                         index = max(index, round(out.t * self.fps))
                         resync = False
                         self._back()
-                    out.index = index
-                    yield out
+                    yield replace(out, index=index)
                     index += 1
                     if self._interrupt.is_set():
                         return

@@ -2,8 +2,9 @@
 
 A blob clipped by the edge of the view has a wrong centre. Its detection is held back until the
 track has seen the whole object once; then it is placed where that full view says the object was,
-moved by the belt's travel — and dropped if that centre lies outside the image, as a sliver of an
-object whose centre is not yet in view is not a detection of it."""
+moved by the belt's travel — outside the image, too, when only part of the object is in view: the
+object is there (ground truth lists it while any part is in the image), and it is the same track
+as its whole view, so it stays one track per object."""
 
 from __future__ import annotations
 
@@ -62,6 +63,10 @@ class TrackSummary:
     colour: tuple[float, float, float]  # median over full views, BGR
     hits: int
     crops: tuple[np.ndarray, ...]
+    # Median over full views of the colour's chromaticity, (b, g, r) / (b + g + r): blind to
+    # brightness, so to each camera's exposure and to how bright its belt is.
+    chroma: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
+    elongation: float = 1.0  # median long / short side of the box: kept when the object turns
 
 
 @dataclass
@@ -75,7 +80,6 @@ class TrackUpdate:
 
 
 class Tracker:
-    MAX_SKIPPED = 3  # a longer gap ends the tracks anyway
     # A clipped object close in time to its whole view is placed by belt travel (precise to a
     # pixel); further off, the speed estimate may be stale (the belt slowing while the object
     # is half out of view), so its own edge still in view places it.
@@ -134,34 +138,6 @@ class Tracker:
         alive = {id(tr) for tr in still}
         out.blob_tracks = [tr.id if tr is not None and id(tr) in alive else None for tr in owner]
         return out
-
-    def skipped_frames(self, t: float, blobs: list[Blob], frame_dt: float) -> int:
-        """Frames the camera lost just before this one, judged by how far the objects moved.
-
-        A recording stamped by frame index cannot show a gap in time, but the belt can: if the
-        objects moved two frames' worth of belt since the last frame, one frame is missing, and
-        this camera's clock must move on by one frame more. A live camera's timestamps already
-        hold the gap, so it measures zero here."""
-        step = self.belt.speed_cm_s * frame_dt * self.geom.px_per_cm
-        if step < 4.0 or not blobs:
-            return 0
-        ux, uy = self.geom.axis
-        tracks = [tr for tr in self.active if not tr.last.blob.clipped and tr.missed == 0]
-        if not tracks:
-            return 0
-        errors = []
-        for k in range(self.MAX_SKIPPED + 1):
-            per_track = []
-            for tr in tracks:
-                last = tr.last.blob
-                d = self.belt.travel(tr.last.t, t) * self.geom.px_per_cm + k * step
-                px, py = last.cx + d * ux, last.cy + d * uy
-                per_track.append(min(math.hypot(b.cx - px, b.cy - py) for b in blobs))
-            errors.append(float(np.median(per_track)))
-        best = int(np.argmin(errors))
-        if best and errors[0] > 0.35 * step and errors[best] < min(0.5 * errors[0], 0.3 * step):
-            return best
-        return 0
 
     def flush(self) -> TrackUpdate:
         """End of stream: finish every track."""
@@ -232,14 +208,12 @@ class Tracker:
         if not full and not final:
             return  # wait: a full view may still come and place the clipped ones
         for obs in track.obs[track.emitted :]:
-            event = self._detection(track, obs, full)
-            if event is not None:
-                events.append(event)
+            events.append(self._detection(track, obs, full))
         track.emitted = len(track.obs)
 
     def _detection(
         self, track: Track, obs: Observation, full: list[Observation]
-    ) -> DetectionEvent | None:
+    ) -> DetectionEvent:
         b = obs.blob
         cx, cy, w, h, angle = b.cx, b.cy, b.w, b.h, b.angle
         if b.clipped and full:
@@ -250,8 +224,6 @@ class Tracker:
             else:
                 cx, cy = self._placed(b, ref.blob)
             w, h, angle = ref.blob.w, ref.blob.h, ref.blob.angle
-            if not self.geom.inside(cx, cy):
-                return None
         return {
             "type": "detection",
             "camera": self.camera,
@@ -305,6 +277,8 @@ class Tracker:
             colour=_median_colour(views),
             hits=len(track.obs),
             crops=_evenly(tuple(o.crop for o in track.obs if o.crop is not None), self.keep_crops),
+            chroma=_median_chroma(views),
+            elongation=float(np.median([_elongation(o.blob) for o in views])),
         )
 
 
@@ -318,6 +292,17 @@ def _is_intrusion(track: Track) -> bool:
 def _median_colour(views: list[Observation]) -> tuple[float, float, float]:
     b, g, r = np.median([o.blob.colour for o in views], axis=0)
     return float(b), float(g), float(r)
+
+
+def _median_chroma(views: list[Observation]) -> tuple[float, float, float]:
+    colours = np.array([o.blob.colour for o in views], np.float64)
+    sums = colours.sum(axis=1, keepdims=True)
+    b, g, r = np.median(colours / np.maximum(sums, 1e-6), axis=0)
+    return float(b), float(g), float(r)
+
+
+def _elongation(blob: Blob) -> float:
+    return max(blob.w, blob.h) / max(min(blob.w, blob.h), 1e-6)
 
 
 def _evenly(items: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:

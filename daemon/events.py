@@ -90,6 +90,11 @@ class PredictionLedger:
         p = self._latest.pop(track, None)
         return p if p is not None and p["t"] <= label_t else None
 
+    def keep_only(self, tracks: set[int]) -> None:
+        """Forget the predictions of every other track (live: those no label can come for)."""
+        for track in [t for t in self._latest if t not in tracks]:
+            del self._latest[track]
+
     def unlabelled(self) -> dict[int, PredictionEvent]:
         """Tracks predicted that have no label (yet): their latest prediction."""
         return dict(self._latest)

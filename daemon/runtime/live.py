@@ -95,6 +95,7 @@ class Processor:
                     continue
                 name, frame = item
                 self._handle(self.pipe.process(name, frame))
+                self._forget_unlabellable()
                 self.stats.per_camera[name] += 1
                 self.stats.frames += 1
         except EndOfStreams:
@@ -114,6 +115,13 @@ class Processor:
         self.events.write_all(out.events)
         for judged in out.labels:
             self._label(judged)
+
+    def _forget_unlabellable(self) -> None:
+        """Keep predictions only of tracks the observer may still label. The second track of a
+        stitched object is folded into the first and never labelled under its own id; a
+        prediction that finishes after its label has nowhere to go. Live, both would stay in
+        the ledger for the life of the daemon (replay reports them at the end instead)."""
+        self.pipe.ledger.keep_only({tr.id for tr in self.pipe.observer.pending})
 
     def _label(self, judged: JudgedLabel) -> None:
         label, tr, pred = judged.label, judged.label.track, judged.prediction

@@ -77,6 +77,10 @@ def add_subcommand(subparsers: Any) -> None:
                    help="cameras skip frames; a few corrupt frames")
     p.add_argument("--worker-error", type=_probability, default=0.01, metavar="E",
                    help="P(worker misses a target); non-targets are taken at E/2 (default 0.01)")
+    p.add_argument("--subtle", action="store_true",
+                   help="with task 0: the subtle defect task - defects of 1-10 %% in five looks on "
+                   "27 %% of objects, some on the hidden side, harmless freckles, stickers, stem "
+                   "scars and earth, a worker who misses small defects more often")
     p.set_defaults(func=run)
 
 
@@ -84,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     opts = SimOptions(minutes=args.minutes, seed=args.seed, task=args.task,
                       lighting=args.lighting, speed_changes=args.speed_changes,
                       touching=args.touching, dropped_frames=args.dropped_frames,
-                      worker_error=args.worker_error)
+                      worker_error=args.worker_error, subtle=args.subtle)
     show = sys.stderr.isatty()
     started = time.perf_counter()
 

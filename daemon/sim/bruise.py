@@ -32,14 +32,12 @@ _RIM_PX = 3.0  # bruises keep this far inside the outline
 _MAX_SPAN = 0.45  # a patch's radius at most this fraction of the body's inscribed radius
 _BODY_SPAN = 0.6  # on long produce, patch centres lie within this middle part of its length
 _MIN_PATCH_PX = 80.0  # a patch smaller than this (5 px radius) reads as a speck, not a bruise
-_BROWN = np.array([22.0, 38.0, 64.0], np.float32)  # hue of bruised flesh (BGR), any brightness
 _GREY = np.array([0.114, 0.587, 0.299], np.float32)  # BGR luminance weights
-_KEEP = 0.2  # how much of the skin's own colour is left at the darkest point
-# Brightness of the darkest point relative to the skin, by skin brightness (0..255): half on dark
-# skin (plum, cucumber, tomato), two thirds on bright skin. A darker bruise on a banana makes the
-# detector's colour test cut a banana in two where a bruise covers much of one of its pieces.
+# Brightness of the darkest point relative to the skin is set at these skin brightnesses (0..255)
+# and interpolated between. The brown's is half on dark skin (plum, cucumber, tomato), two thirds
+# on bright skin: a darker bruise on a banana makes the detector's colour test cut a banana in two
+# where a bruise covers much of one of its pieces.
 _SKIN = (80.0, 180.0)
-_RATIO = (0.5, 0.68)
 _CORE_PX = 6.0  # from the patch edge to its darkest core
 
 
@@ -47,6 +45,30 @@ _CORE_PX = 6.0  # from the patch edge to its darkest core
 class Bruise:
     seed: int  # number, shape and place of the patches
     area: float  # covered fraction of the body's visible area
+    style: str = "brown"  # colour and texture, a key of STYLES
+    hidden: bool = False  # on the side facing away from the cameras: drawn nowhere
+
+
+@dataclass(frozen=True)
+class Style:
+    """How a kind of defect looks: its hue, how dark against the skin, and its texture."""
+
+    hue: tuple[float, float, float]  # BGR, any brightness
+    ratio: tuple[float, float]  # darkest point's brightness over the skin's, on dark..bright skin
+    keep: float  # how much of the skin's own colour is left at the darkest point
+    mottle: float  # 0: smooth; up to 1: the depth varies in blotches ~3 px across
+    matte: float  # how much of the gloss goes where it is
+
+
+# The bruise task's brown and the subtle task's others: purple-grey (fresh impact), tan (soft,
+# low contrast), black rot (mottled), russet scab (corky, speckled).
+STYLES: dict[str, Style] = {
+    "brown": Style((22.0, 38.0, 64.0), (0.5, 0.68), 0.2, 0.0, 0.8),
+    "purple": Style((62.0, 36.0, 58.0), (0.55, 0.7), 0.25, 0.0, 0.6),
+    "tan": Style((70.0, 118.0, 160.0), (0.85, 0.8), 0.35, 0.3, 0.9),
+    "rot": Style((18.0, 22.0, 30.0), (0.4, 0.45), 0.15, 0.7, 0.9),
+    "scab": Style((40.0, 72.0, 112.0), (0.6, 0.7), 0.3, 1.0, 1.0),
+}
 
 
 def random_bruise(rng: np.random.Generator) -> Bruise | None:
@@ -187,17 +209,37 @@ def bruise_cover(bruise: Bruise, outline: NDArray[np.float64], mask: FloatImage,
     return alpha.astype(np.float32), depth.astype(np.float32)
 
 
-def apply_bruise(albedo: FloatImage, alpha: FloatImage, depth: FloatImage) -> FloatImage:
-    """Bruised skin: towards a dark brown, keeping a trace of the skin's hue, and always well
-    darker than the skin around it (on a plum the brown is darker than on an orange)."""
+def mottled(bruise: Bruise, depth: FloatImage, u: FloatImage, v: FloatImage) -> FloatImage:
+    """The style's texture in the depth: blotches written in object coordinates, so they turn
+    with the object."""
+    amount = STYLES[bruise.style].mottle
+    if amount <= 0.0:
+        return depth
+    rng = np.random.default_rng([bruise.seed, 1])
+    field = np.zeros(u.shape, np.float32)
+    for _ in range(8):
+        phi = rng.uniform(0, 2 * math.pi)
+        k = 2 * math.pi / rng.uniform(2.5, 5.0)
+        field += np.cos(k * (math.cos(phi) * u + math.sin(phi) * v) + rng.uniform(0, 2 * math.pi))
+    blotch = np.clip(0.5 + field / 4.0, 0.0, 1.0)
+    return (depth * (1.0 - 0.55 * amount + 0.55 * amount * blotch)).astype(np.float32)
+
+
+def apply_bruise(albedo: FloatImage, alpha: FloatImage, depth: FloatImage,
+                 style: str = "brown") -> FloatImage:
+    """Bruised skin: towards the style's hue, keeping a trace of the skin's, at a set fraction
+    of the skin's brightness (for the brown, always well darker: on a plum the brown is darker
+    than on an orange)."""
     s = alpha * depth
     inside = s > 0
     if not inside.any():
         return albedo
+    st = STYLES[style]
     skin = float(np.average(albedo[inside] @ _GREY, weights=s[inside]))
-    ratio = float(np.interp(skin, _SKIN, _RATIO))
-    # _KEEP of the skin plus the rest in brown comes out at `ratio` of the skin's brightness.
-    brown = _BROWN * ((ratio - _KEEP) / (1.0 - _KEEP) * skin / float(_BROWN @ _GREY))
-    bruised = _KEEP * albedo + (1.0 - _KEEP) * brown
+    ratio = float(np.interp(skin, _SKIN, st.ratio))
+    hue = np.asarray(st.hue, np.float32)
+    # `keep` of the skin plus the rest in the hue comes out at `ratio` of the skin's brightness.
+    brown = hue * ((ratio - st.keep) / (1.0 - st.keep) * skin / float(hue @ _GREY))
+    bruised = st.keep * albedo + (1.0 - st.keep) * brown
     w = s[..., None]
     return (albedo * (1.0 - w) + bruised * w).astype(np.float32)

@@ -15,7 +15,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from daemon.sim.bruise import Bruise, apply_bruise, bruise_cover
+from daemon.sim.blemish import Marks, dress
+from daemon.sim.bruise import Bruise, bruise_cover
 from daemon.sim.sprites import Finish, FloatImage, Sprite, finish_sprite, polygon_mask, smooth_noise
 
 KIND_NAMES: dict[int, str] = {
@@ -42,6 +43,7 @@ class Look:
     tint: tuple[float, float, float]  # per-channel colour multipliers
     seed: int  # shape wobble and texture noise
     bruise: Bruise | None = None  # the bruise task's defect; never on a body's shape
+    marks: Marks | None = None  # the subtle task's harmless marks (daemon/sim/blemish.py)
 
 
 def random_look(kind: int, rng: np.random.Generator) -> Look:
@@ -127,18 +129,17 @@ def make_sprite(look: Look, px_per_cm: float) -> Sprite:
     frame, mask, (outline, albedo_fn, finish) = _draw(look, px_per_cm)
     albedo = albedo_fn(frame, mask) * np.asarray(look.tint, np.float32)
     albedo = np.clip(albedo, 0, 255).astype(np.float32)
-    if look.bruise is None:
+    if look.bruise is None and look.marks is None:
         return finish_sprite(mask, albedo, finish)
-    alpha, depth = bruise_cover(look.bruise, outline, mask, frame.u, frame.v)
     # Bruised skin is matte: the highlight mostly goes where the bruise is.
-    return finish_sprite(mask, apply_bruise(albedo, alpha, depth), finish,
-                         gloss_map=1.0 - 0.8 * alpha)
+    albedo, gloss = dress(albedo, look.bruise, look.marks, outline, mask, frame.u, frame.v)
+    return finish_sprite(mask, albedo, finish, gloss_map=gloss)
 
 
 def bruise_map(look: Look, px_per_cm: float) -> tuple[FloatImage, FloatImage]:
     """(bruise coverage, body mask) on the drawing canvas; coverage is all 0 without a bruise."""
     frame, mask, (outline, _, _) = _draw(look, px_per_cm)
-    if look.bruise is None:
+    if look.bruise is None or look.bruise.hidden:
         return np.zeros_like(mask), mask
     return bruise_cover(look.bruise, outline, mask, frame.u, frame.v)[0], mask
 

@@ -17,8 +17,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from daemon.sim import blemish, lighting
 from daemon.sim import faults as camfaults
-from daemon.sim import lighting
 from daemon.sim.bruise import random_bruise
 from daemon.sim.geometry import CAMERAS, Geometry
 from daemon.sim.kinds import KIND_NAMES
@@ -30,7 +30,7 @@ from daemon.sim.timeline import BeltTimeline, constant_belt, varying_belt
 from daemon.sim.worker import BRUISE_TASK, Outcome, decide
 
 # Stream numbers for np.random.default_rng([seed, stream]); never renumber (it changes every clip).
-_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES = 1, 2, 3, 4, 5
+_LAYOUT, _WORKER, _SPEED, _BELT, _BRUISES, _SUBTLE = 1, 2, 3, 4, 5, 6
 _LIGHT = {"anterior": 10, "posterior": 11}
 _FAULTS = {"anterior": 20, "posterior": 21}
 _CAMERA = {"anterior": 30, "posterior": 31}
@@ -46,6 +46,8 @@ class SimOptions:
     touching: bool = False  # many objects arrive in touching pairs/triples
     dropped_frames: bool = False  # cameras skip ticks now and then; a few corrupt frames
     worker_error: float = 0.01  # P(miss a target); P(remove a non-target) is half that
+    # With task 0: the subtle defect task instead of the bruise task (daemon/sim/blemish.py).
+    subtle: bool = False
     fps: float = 30.0
 
 
@@ -68,6 +70,8 @@ class SimSummary:
 def validate(opts: SimOptions) -> None:
     if opts.task != BRUISE_TASK and opts.task not in KIND_NAMES:
         raise ValueError(f"task must be 0 (bruised objects) or a kind 1..7, got {opts.task}")
+    if opts.subtle and opts.task != BRUISE_TASK:
+        raise ValueError(f"subtle defects are a variant of task 0, not of task {opts.task}")
     if not (opts.minutes > 0 and math.isfinite(opts.minutes)):
         raise ValueError(f"minutes must be > 0, got {opts.minutes}")
     if not (opts.fps > 0 and math.isfinite(opts.fps)):
@@ -103,9 +107,15 @@ def plan(opts: SimOptions, geometry: Geometry | None = None) -> _Plan:
         belt = constant_belt(ticks, opts.fps, g.speed_cm_s)
     travel_px = belt.travel_px(g.px_per_cm)
     objects = lay_out(g, int(travel_px[-1]), _rng(opts.seed, _LAYOUT), opts.touching)
-    if opts.task == BRUISE_TASK:
+    error_of = None
+    if opts.subtle:
+        objects = blemish.subtle_objects(objects, _rng(opts.seed, _SUBTLE))
+        def error_of(look: Any) -> tuple[float, float]:
+            return blemish.worker_error(look.bruise, look.marks, opts.worker_error)
+    elif opts.task == BRUISE_TASK:
         objects = _bruised(objects, _rng(opts.seed, _BRUISES))
-    outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER))
+    outcomes = decide(objects, opts.task, opts.worker_error, g, _rng(opts.seed, _WORKER),
+                      error_of)
     gains = {cam: lighting.varying(ticks, opts.fps, _rng(opts.seed, _LIGHT[cam]))
              if opts.lighting else lighting.steady(ticks) for cam in CAMERAS}
     faults = {cam: camfaults.random_faults(ticks, opts.fps, g.height, _rng(opts.seed, _FAULTS[cam]))
@@ -196,6 +206,7 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
             "kind_name": KIND_NAMES[o.look.kind],
             "bruised": o.look.bruise is not None,
             "bruise_area": round(o.look.bruise.area, 4) if o.look.bruise is not None else None,
+            **(_subtle_truth(o.look) if opts.subtle else {}),
             "nudged": out.nudge is not None,
             "nudge_cause": out.nudge.cause if out.nudge is not None else None,
             "touching_group": o.group,
@@ -222,6 +233,15 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
         },
         "gain": {cam: [round(float(v), 4) for v in p.gains[cam]] for cam in CAMERAS}
         if opts.lighting else None,
+    }
+
+
+def _subtle_truth(look: Any) -> dict[str, Any]:
+    b = look.bruise
+    return {
+        "defect_style": b.style if b is not None else None,
+        "hidden_defect": bool(b is not None and b.hidden),  # no crop can show it
+        "marks": look.marks.names() if look.marks is not None else [],
     }
 
 

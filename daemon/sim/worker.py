@@ -8,6 +8,7 @@ the object passes the worker's position between the two views; neither camera se
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,13 +45,16 @@ def is_target(look: Look, task: int) -> bool:
 
 
 def decide(objects: list[Placed], task: int, worker_error: float, geometry: Geometry,
-           rng: np.random.Generator) -> dict[int, Outcome]:
+           rng: np.random.Generator,
+           error_of: Callable[[Look], tuple[float, float]] | None = None) -> dict[int, Outcome]:
+    """error_of: (P(miss) if a target, P(take) if not) per object, instead of the flat rates."""
     removed: dict[int, bool] = {}
     for o in objects:
         target = is_target(o.look, task)
         # Misses a target at worker_error; takes a non-target at half that rate.
+        miss, take = error_of(o.look) if error_of else (worker_error, worker_error / 2)
         draw = rng.random()
-        removed[o.id] = draw >= worker_error if target else draw < worker_error / 2
+        removed[o.id] = draw >= miss if target else draw < take
     # Post-worker circles of everything still on the belt, updated as nudges are placed so two
     # nudged neighbours cannot be pushed into each other.
     where = {o.id: _circle(o, o.look, 0, 0, geometry) for o in objects if not removed[o.id]}

@@ -29,6 +29,8 @@ Start here:
                                                 Table I (detection) and label accuracy
   vegbot detect --source VIDEO --roi x0,y0,x1,y1 --out annotated.mp4
                                                 one camera, for aiming it (commissioning)
+  vegbot study --labels rec.npz --events ev.jsonl --set lr=1e-3
+                                                re-run the learner on a replay's labels
   vegbot check-config scene.toml                validate a config without running anything
   vegbot run --config vegbot.toml --state-dir DIR
                                                 the live daemon under systemd (observe mode)
@@ -57,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     from daemon.cli.run import add_subcommand as add_run
 
     add_run(sub)
+    from daemon.cli.study import add_subcommand as add_study
+
+    add_study(sub)
     return parser
 
 

@@ -40,6 +40,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         default=10.0,
         help="the summary scores predictions made after this minute of belt (default 10)",
     )
+    p.add_argument(
+        "--dump-labels",
+        metavar="FILE.npz",
+        help="keep every crop, label and prediction request the learner got, in order, for "
+        "`vegbot study` to re-run the learner on with other settings",
+    )
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser(
@@ -130,6 +136,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.resume and not args.state_dir:
         raise ConfigError("--resume needs --state-dir (where the checkpoint is)")
+    if args.dump_labels and (args.resume or not cfg.learn.enabled):
+        raise ConfigError("--dump-labels needs a fresh learner: [learn] enabled, no --resume")
     summary = run_replay(
         cfg,
         args.events,
@@ -137,6 +145,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         state_dir=Path(args.state_dir) if args.state_dir else None,
         resume=args.resume,
         after_minute=args.after_minute,
+        record=Path(args.dump_labels) if args.dump_labels else None,
     )
     if not args.quiet:
         print("\n".join(summary.lines()))

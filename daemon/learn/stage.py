@@ -17,6 +17,7 @@ from typing import Any
 from daemon.config import LearnConfig
 from daemon.learn.net import prepare
 from daemon.learn.process import LearnerProcess
+from daemon.learn.recording import Recorder
 from daemon.serve.infer import InferenceThread, Prediction, Predictor
 from daemon.serve.modelstore import ModelStore
 from daemon.vision.track import TrackSummary
@@ -33,7 +34,9 @@ class LearningStage:
         *,
         resume: bool = False,
         deterministic: bool = True,
+        record: Path | None = None,
     ) -> None:
+        """record: write what the learner was given here, for `vegbot study` (replay only)."""
         self.cfg = cfg
         self.deterministic = deterministic
         self.learner = LearnerProcess(
@@ -44,6 +47,7 @@ class LearningStage:
         self.anterior_frame = 0
         self.predictions = 0
         self._pending: list[tuple[dict[str, Any], Future[Prediction]]] = []
+        self.recorder = Recorder(record, cfg, fps) if record is not None else None
 
     @property
     def model(self) -> int:
@@ -53,8 +57,14 @@ class LearningStage:
     def on_anterior_frame(self, frame: int, t: float) -> None:
         self.anterior_frame = frame
         self.learner.tick(frame, t)
+        if self.recorder is not None:
+            self.recorder.tick(frame, t)
 
     def predict(self, track: TrackSummary, frame: int, t: float) -> None:
+        if self.recorder is not None and track.crops:
+            # Before the min_crops test: the study may try another minimum.
+            served = self.learner.serving_version() if len(track.crops) >= self.cfg.min_crops else 0
+            self.recorder.predict(track.id, frame, t, track.crops, served)
         if len(track.crops) < self.cfg.min_crops:
             return
         version = self.learner.serving_version() if self.deterministic else None
@@ -63,6 +73,8 @@ class LearningStage:
         self._pending.append((event, future))
 
     def on_label(self, track: TrackSummary, removed: bool) -> None:
+        if track.crops and self.recorder is not None:
+            self.recorder.label(track.id, self.anterior_frame, removed, track.crops)
         if track.crops:
             self.learner.label(
                 self.anterior_frame, removed, prepare(track.crops, self.cfg.input_size)
@@ -88,4 +100,7 @@ class LearningStage:
         out = self.events()
         self.inference.close()
         self.learner.close()
+        if self.recorder is not None:
+            self.recorder.save()
+            self.recorder = None
         return out

@@ -97,15 +97,16 @@ def run_replay(
     state_dir: Path | None = None,
     resume: bool = False,
     after_minute: float = 10.0,
+    record: Path | None = None,
 ) -> ReplaySummary:
     """With [learn] enabled, the learner's models and checkpoint go to state_dir (a temporary
-    folder when None)."""
+    folder when None); `record` keeps what the learner was given, for `vegbot study`."""
     if not cfg.learn.enabled:
         return _replay(cfg, events_path, progress, None, after_minute)
     if state_dir is not None:
-        return _replay(cfg, events_path, progress, (Path(state_dir), resume), after_minute)
+        return _replay(cfg, events_path, progress, (Path(state_dir), resume), after_minute, record)
     with tempfile.TemporaryDirectory(prefix="vegbot-replay-") as tmp:
-        return _replay(cfg, events_path, progress, (Path(tmp), False), after_minute)
+        return _replay(cfg, events_path, progress, (Path(tmp), False), after_minute, record)
 
 
 def _replay(
@@ -114,6 +115,7 @@ def _replay(
     progress: bool,
     learn: tuple[Path, bool] | None,
     after_minute: float,
+    record: Path | None = None,
 ) -> ReplaySummary:
     sources = {
         name: open_source(cfg.resolve_source(getattr(cfg.cameras, name).source), cfg.cameras.fps)
@@ -126,7 +128,8 @@ def _replay(
     counter = PrequentialCounter(60.0 * after_minute, cfg.learn.threshold)
     if learn is not None:
         pipe.learning = LearningStage(
-            cfg.learn, learn[0], cfg.cameras.fps, resume=learn[1], deterministic=True
+            cfg.learn, learn[0], cfg.cameras.fps, resume=learn[1], deterministic=True,
+            record=record,
         )
     bar = Progress(total, enabled=progress and sys.stderr.isatty())
     t0 = time.perf_counter()

@@ -76,6 +76,9 @@ class CropConfig:
     per_track: int = 8  # crops kept per track for the learner
 
 
+AGGREGATES = ("mean", "logit", "max")
+
+
 @dataclass(frozen=True)
 class LearnConfig:
     """The online learner. The optimiser, buffer and stride are the paper's; the widths and the
@@ -104,12 +107,18 @@ class LearnConfig:
     memory_per_class: int = 2000
     recent_fraction: float = 0.5  # share of a batch from the iota buffer when memory is on
     augment: bool = True  # random flips: produce has no up or left
+    # Noisy labels: the target is (1 - s) on the label and s/2 on each class, so one mislabelled
+    # object pulls less hard (0: plain cross-entropy).
+    label_smoothing: float = 0.0
     # Served models carry a bias shift that turns the balanced batches' odds into the belt's
     # (Bayes' rule), so threshold 0.5 means "more likely removed than not" on this belt.
     calibrate: bool = True
     # Serve an exponential moving average of the weights (0: serve the weights themselves).
     average_decay: float = 0.99
     min_crops: int = 3  # a track needs this many crops for a prediction
+    # How a track's crops make one p_remove: "mean" of their p, "logit" (mean log-odds: a few
+    # sure crops outweigh unsure ones), or "max" (the worst crop decides).
+    aggregate: str = "mean"
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
     export_every_s: float = 10.0  # belt seconds; whichever of the two comes first
@@ -316,9 +325,11 @@ def _learn(t: Table) -> LearnConfig:
                                   maxval=1_000_000),
         recent_fraction=t.getfloat("recent_fraction", d.recent_fraction, minval=0.0, maxval=1.0),
         augment=t.getbool("augment", d.augment),
+        label_smoothing=t.getfloat("label_smoothing", d.label_smoothing, minval=0.0, maxval=0.5),
         calibrate=t.getbool("calibrate", d.calibrate),
         average_decay=t.getfloat("average_decay", d.average_decay, minval=0.0, maxval=0.9999),
         min_crops=t.getint("min_crops", d.min_crops, minval=1, maxval=1000),
+        aggregate=t.getstr("aggregate", d.aggregate, choices=AGGREGATES),
         threshold=t.getfloat("threshold", d.threshold, above=0.0, maxval=1.0),
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,
                                     maxval=1_000_000),

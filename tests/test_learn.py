@@ -300,3 +300,25 @@ def test_live_learner_sets_a_bad_checkpoint_aside_and_starts_afresh(
     assert len(aside) == 1 and aside[0].read_bytes() == b"not a checkpoint"
     assert any("learning starts afresh" in r.getMessage() for r in caplog.records)
     assert (tmp_path / "checkpoint.pt").exists()  # the fresh learner's own, written at close
+
+
+def test_a_tracks_crops_combine_as_mean_log_odds_or_worst_crop(tmp_path: Path) -> None:
+    trainer = trained(tmp_path)
+    trainer.export()
+    crops = np.concatenate([produce(np.random.default_rng(3), 3, True),
+                            produce(np.random.default_rng(4), 3, False)])
+    served = trainer.exportable().eval()
+    with torch.no_grad():
+        logits = served(torch.from_numpy(to_nchw(crops)))
+    p = torch.softmax(logits, 1)[:, 1]
+    margin = (logits[:, 1] - logits[:, 0]).mean()
+    expected = {"mean": float(p.mean()), "max": float(p.max()),
+                "logit": float(torch.sigmoid(margin))}
+    got = {}
+    for how in expected:
+        predictor = Predictor(ModelStore(tmp_path / "models"), aggregate=how)
+        predictor.refresh()
+        got[how] = predictor.predict(crops).p_remove
+        assert abs(got[how] - expected[how]) < 1e-5, how
+    assert got["max"] >= got["mean"]
+

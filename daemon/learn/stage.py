@@ -43,7 +43,7 @@ class LearningStage:
             cfg, state_dir, fps, resume=resume, deterministic=deterministic
         )
         self.inference = InferenceThread(Predictor(ModelStore(state_dir / "models"),
-                                                   cfg.infer_threads))
+                                                   cfg.infer_threads, cfg.aggregate))
         self.anterior_frame = 0
         self.predictions = 0
         self._pending: list[tuple[dict[str, Any], Future[Prediction]]] = []

@@ -113,7 +113,7 @@ class _Schedule:
 def _run(rec: Recording, cfg: LearnConfig, state_dir: Path) -> StudyResult:
     t_start = time.perf_counter()
     trainer = Trainer(cfg, state_dir)
-    predictor = Predictor(ModelStore(state_dir / "models"), cfg.infer_threads)
+    predictor = Predictor(ModelStore(state_dir / "models"), cfg.infer_threads, cfg.aggregate)
     schedule = _Schedule(cfg)
     preds: list[dict[str, Any]] = []
     train_s = infer_s = 0.0

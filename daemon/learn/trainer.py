@@ -60,7 +60,7 @@ class Trainer:
         self.optimiser = torch.optim.RMSprop(
             self.net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps, weight_decay=cfg.l2
         )
-        self.loss_fn = nn.CrossEntropyLoss()
+        self.loss_fn = nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
         # The served weights are an exponential moving average of the trained ones: a few
         # mislabelled objects (the worker errs about 1 time in 100) sit in the iota buffer for
         # 20 steps and pull the raw weights towards their mistake; the average barely moves.

@@ -28,9 +28,10 @@ class Prediction:
 
 
 class Predictor:
-    def __init__(self, store: ModelStore, threads: int = 1) -> None:
+    def __init__(self, store: ModelStore, threads: int = 1, aggregate: str = "mean") -> None:
         self.store = store
         self.threads = threads
+        self.aggregate = aggregate  # how a track's crops make one p_remove (LearnConfig)
         self.version = 0
         self._session = None
         self._refused: set[int] = set()
@@ -79,14 +80,18 @@ class Predictor:
         )
 
     def predict(self, batch: np.ndarray) -> Prediction:
-        """batch: N x S x S x 3 uint8 crops of one track. p_remove is the mean over its crops."""
+        """batch: N x S x S x 3 uint8 crops of one track, one p_remove from all of them."""
         if self._session is None:
             return Prediction(0.0, 0)
         logits = self._session.run([OUTPUT], {INPUT: to_nchw(batch)})[0]
+        if self.aggregate == "logit":
+            margin = float(np.mean(logits[:, 1] - logits[:, 0]))
+            return Prediction(float(1.0 / (1.0 + np.exp(-margin))), self.version)
         z = logits - logits.max(axis=1, keepdims=True)
         p = np.exp(z)
         p /= p.sum(axis=1, keepdims=True)
-        return Prediction(float(p[:, 1].mean()), self.version)
+        agg = p[:, 1].max() if self.aggregate == "max" else p[:, 1].mean()
+        return Prediction(float(agg), self.version)
 
 
 def _input_hw(sess: object) -> tuple[int, int]:

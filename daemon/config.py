@@ -113,6 +113,10 @@ class LearnConfig:
     # Served models carry a bias shift that turns the balanced batches' odds into the belt's
     # (Bayes' rule), so threshold 0.5 means "more likely removed than not" on this belt.
     calibrate: bool = True
+    # Instead of the prior shift alone: fit p_remove = sigmoid(a * margin + b) (Platt scaling) to
+    # the served net's margins on each object's crops when its label arrives, before it is
+    # trained on, over the last PLATT_WINDOW objects, and fold a and b into the exported model.
+    platt: bool = False
     # Serve an exponential moving average of the weights (0: serve the weights themselves).
     average_decay: float = 0.99
     min_crops: int = 3  # a track needs this many crops for a prediction
@@ -327,6 +331,7 @@ def _learn(t: Table) -> LearnConfig:
         augment=t.getbool("augment", d.augment),
         label_smoothing=t.getfloat("label_smoothing", d.label_smoothing, minval=0.0, maxval=0.5),
         calibrate=t.getbool("calibrate", d.calibrate),
+        platt=t.getbool("platt", d.platt),
         average_decay=t.getfloat("average_decay", d.average_decay, minval=0.0, maxval=0.9999),
         min_crops=t.getint("min_crops", d.min_crops, minval=1, maxval=1000),
         aggregate=t.getstr("aggregate", d.aggregate, choices=AGGREGATES),

@@ -322,3 +322,30 @@ def test_a_tracks_crops_combine_as_mean_log_odds_or_worst_crop(tmp_path: Path) -
         assert abs(got[how] - expected[how]) < 1e-5, how
     assert got["max"] >= got["mean"]
 
+
+
+def test_platt_fit_recovers_the_scaling_that_made_the_labels() -> None:
+    from daemon.learn.trainer import _logistic_1d
+
+    rng = np.random.default_rng(1)
+    m = rng.normal(0, 3, 20000)
+    y = (rng.uniform(0, 1, m.size) < 1 / (1 + np.exp(-(0.4 * m - 1.0)))).astype(float)
+    a, b = _logistic_1d(m, y, np.ones_like(m))
+    assert a == pytest.approx(0.4, abs=0.03) and b == pytest.approx(-1.0, abs=0.06)
+
+
+def test_platt_folds_into_the_served_model_once_both_classes_were_seen(tmp_path: Path) -> None:
+    trainer = trained(tmp_path, platt=True)
+    assert trainer.platt_fit() is None  # no prequential margins yet: the prior shift serves
+    rng = np.random.default_rng(5)
+    for f in range(7, 7 + 60):
+        trainer.add(f, f % 3 == 0, produce(rng, 4, f % 3 == 0))
+    fit = trainer.platt_fit()
+    assert fit is not None
+    a, b = fit
+    crops = produce(np.random.default_rng(8), 6, True)
+    x = torch.from_numpy(to_nchw(crops))
+    with torch.no_grad():
+        raw = trainer.average.eval()(x)
+        served = trainer.exportable().eval()(x)
+    assert torch.allclose(served[:, 1] - served[:, 0], a * (raw[:, 1] - raw[:, 0]) + b, atol=1e-4)

@@ -32,6 +32,8 @@ log = logging.getLogger("vegbot.learn")
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_FORMAT = 1
 PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
+PLATT_WINDOW = 300  # objects whose prequential margins the Platt fit uses (about 5 min of belt)
+PLATT_MIN = 40  # objects, of both classes, before the fit replaces the prior shift
 
 
 class ExportError(Exception):
@@ -78,8 +80,13 @@ class Trainer:
         # Class mixes for calibration: the labels as the belt brings them, the batches as drawn.
         self.label_mix: deque[bool] = deque(maxlen=PRIOR_WINDOW)
         self.batch_mix: deque[float] = deque(maxlen=PRIOR_WINDOW)
+        # Platt scaling: (the served net's margins on an object's crops, its label), measured
+        # before the object is trained on, so they are the margins of unseen objects.
+        self.margins: deque[tuple[np.ndarray, bool]] = deque(maxlen=PLATT_WINDOW)
 
     def add(self, frame: int, removed: bool, crops: np.ndarray) -> None:
+        if self.cfg.platt and self.step_count > 0:
+            self.margins.append((self._margins(crops), removed))
         self.memory.add(frame, removed, crops)
         self.label_mix.append(removed)
         if self.probe is None:
@@ -125,6 +132,31 @@ class Trainer:
         trained = sum(self.batch_mix) / len(self.batch_mix)
         return _logit(belt) - _logit(trained)
 
+    def _served_raw(self) -> ProduceNet:
+        return self.average if self.average is not None else self.net
+
+    def _margins(self, crops: np.ndarray) -> np.ndarray:
+        net = self._served_raw()
+        was = net.training
+        net.eval()
+        with torch.no_grad():
+            z = net(torch.from_numpy(to_nchw(crops)).contiguous(memory_format=torch.channels_last))
+        net.train(was)
+        return (z[:, 1] - z[:, 0]).numpy().astype(np.float64)
+
+    def platt_fit(self) -> tuple[float, float] | None:
+        """(a, b) with sigmoid(a * margin + b) fitted to the recent prequential margins, each
+        crop weighted 1/crops so every object counts once; None until both classes are seen."""
+        if len(self.margins) < PLATT_MIN:
+            return None
+        labels = [y for _, y in self.margins]
+        if all(labels) or not any(labels):
+            return None
+        m = np.concatenate([z for z, _ in self.margins])
+        y = np.concatenate([np.full(len(z), float(lab)) for z, lab in self.margins])
+        w = np.concatenate([np.full(len(z), 1.0 / len(z)) for z, _ in self.margins])
+        return _logistic_1d(m, y, w)
+
     def _update_average(self) -> None:
         if self.average is None:
             return
@@ -141,8 +173,17 @@ class Trainer:
         """The net as it is served: the weight average (or the weights), with the prior shift
         folded into its last bias."""
         net = copy.deepcopy(self.average if self.average is not None else self.net)
+        fit = self.platt_fit() if self.cfg.platt else None
         with torch.no_grad():
-            net.classifier[-1].bias[1] += self.prior_shift()
+            last = net.classifier[-1]
+            if fit is None:
+                last.bias[1] += self.prior_shift()
+            else:
+                # a * (z1 - z0) + b as the difference of two logits: scale both, shift one.
+                a, b = fit
+                last.weight.mul_(a)
+                last.bias.mul_(a)
+                last.bias[1] += b
         return net
 
     def export(self, version: int | None = None) -> Manifest:
@@ -233,6 +274,26 @@ class Trainer:
         self.label_mix.extend(ck["label_mix"])
         self.batch_mix.extend(ck["batch_mix"])
         return True
+
+
+def _logistic_1d(m: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Weighted logistic regression of y on m by Newton's method, with Platt's targets (not 0
+    and 1 but (n+ + 1)/(n+ + 2) and 1/(n- + 2)) so that separable data gives a finite fit."""
+    pos, neg = float(w[y > 0.5].sum()), float(w[y < 0.5].sum())
+    t = np.where(y > 0.5, (pos + 1) / (pos + 2), 1 / (neg + 2))
+    a, b = 0.0, 0.0  # p = 1/2 everywhere: Newton's method converges from here
+    for _ in range(50):
+        p = 1.0 / (1.0 + np.exp(-np.clip(a * m + b, -30.0, 30.0)))
+        g = w * (p - t)
+        h = w * p * (1 - p) + 1e-9
+        grad = np.array([(g * m).sum(), g.sum()])
+        hess = np.array([[(h * m * m).sum(), (h * m).sum()], [(h * m).sum(), h.sum()]])
+        step = np.linalg.solve(hess + 1e-6 * np.eye(2), grad)
+        step *= min(1.0, 2.0 / max(1e-12, float(np.abs(step).max())))  # no leap past the data
+        a, b = a - float(step[0]), b - float(step[1])
+        if abs(step).max() < 1e-6:
+            break
+    return max(a, 1e-3), b  # never invert the net's ranking
 
 
 def _logit(p: float) -> float:

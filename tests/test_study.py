@@ -83,3 +83,14 @@ def test_bad_settings_and_files_are_one_line_errors(recorded, tmp_path):
     bad.write_bytes(b"not numpy")
     with pytest.raises(DataError, match="bad.npz"):
         load_recording(bad)
+
+
+def test_score_prints_ece_and_draws_the_reliability_diagram(recorded, sim_minute, tmp_path,
+                                                             capsys):
+    events_path, _ = recorded
+    png = tmp_path / "rel.png"
+    rc = main(["score", "--truth", str(sim_minute / "truth.json"), "--events", str(events_path),
+               "--after-minute", "0.5", "--reliability", str(png)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "against the task: ECE" in out and "against the worker: ECE" in out
+    assert png.read_bytes()[:4] == b"\x89PNG"

@@ -76,6 +76,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         default=0.5,
         help="Table II: predict removed when p_remove >= this (default 0.5)",
     )
+    p.add_argument(
+        "--reliability",
+        metavar="PNG",
+        help="also print the expected calibration error of p_remove against the task and the "
+        "worker (objects of Table II's window) and draw the reliability diagram here",
+    )
     p.set_defaults(func=cmd_score)
 
     p = sub.add_parser(
@@ -166,9 +172,10 @@ def cmd_score(args: argparse.Namespace) -> int:
         )
     if not 0.0 <= args.threshold <= 1.0:
         raise ConfigError(f"--threshold must be between 0 and 1, not {args.threshold:g}")
+    truth, events = load_truth(args.truth), read_events(args.events)
     result = score(
-        load_truth(args.truth),
-        read_events(args.events),
+        truth,
+        events,
         after_minute=args.after_minute,
         until_minute=args.until_minute,
         threshold=args.threshold,
@@ -177,7 +184,23 @@ def cmd_score(args: argparse.Namespace) -> int:
         print(json.dumps(result.as_dict(), indent=2))
     else:
         print("\n".join(result.lines()))
+    if args.reliability:
+        _reliability(truth, events, args)
     return 0
+
+
+def _reliability(truth: object, events: list[dict[str, object]], args: argparse.Namespace) -> None:
+    from daemon.evaluate import calibration
+    from daemon.evaluate.score import object_records
+
+    records = [r for r in object_records(truth, events)  # type: ignore[arg-type]
+               if args.until_minute is None or r.t_enter < 60.0 * args.until_minute]
+    curves = {a: calibration.of_records(records, args.after_minute, a) for a in ("task", "worker")}
+    calibration.write_reliability(curves, args.reliability)
+    print(f"Calibration of p_remove, objects entering from minute {args.after_minute:g} "
+          f"(reliability diagram: {args.reliability})")
+    for name, c in curves.items():
+        print("\n".join(calibration.lines(c, f"against the {name}")))
 
 
 def cmd_detect(args: argparse.Namespace) -> int:

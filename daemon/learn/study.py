@@ -36,8 +36,8 @@ class StudyResult:
     predictions: list[dict[str, Any]]  # prediction events, as the replay writes them
     steps: int
     exports: int
-    train_s: float  # CPU-bound seconds spent in trainer steps
-    infer_s: float  # seconds spent in ONNX Runtime, all predictions
+    train_s: float  # CPU seconds of this thread in trainer steps (not wall: the machine is shared)
+    infer_s: float  # CPU seconds in ONNX Runtime, all predictions
     crops_inferred: int
     seconds: float
 
@@ -123,8 +123,9 @@ def _run(rec: Recording, cfg: LearnConfig, state_dir: Path) -> StudyResult:
         if kind == TICK:
             step, version = schedule.tick(frame, float(t))
             if step:
-                r = trainer.step(frame)
-                train_s += r.seconds if r else 0.0
+                t0 = time.thread_time()
+                trainer.step(frame)
+                train_s += time.thread_time() - t0
             if version is not None:
                 try:
                     trainer.export(version)
@@ -138,9 +139,9 @@ def _run(rec: Recording, cfg: LearnConfig, state_dir: Path) -> StudyResult:
                 continue
             predictor.use(schedule.serving())
             batch = prepare(list(crops), cfg.input_size)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             p = predictor.predict(batch)
-            infer_s += time.perf_counter() - t0
+            infer_s += time.thread_time() - t0
             crops_inferred += len(batch)
             preds.append({"type": "prediction", "track": int(row[2]), "frame": frame,
                           "t": round(float(t), 4), "p_remove": round(p.p_remove, 4),

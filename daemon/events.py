@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any, Literal, TypedDict
 
@@ -125,11 +125,11 @@ class EventWriter:
             except OSError as e:
                 raise VegbotError(f"{path}: cannot write events: {e.strerror}") from None
 
-    def write(self, event: Event) -> None:
+    def write(self, event: Mapping[str, object]) -> None:
         if self._fh is not None:
             self._fh.write(json.dumps(event, separators=(",", ":")) + "\n")
 
-    def write_all(self, events: Iterable[Event]) -> None:
+    def write_all(self, events: Iterable[Mapping[str, object]]) -> None:
         for e in events:
             self.write(e)
 

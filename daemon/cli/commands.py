@@ -40,6 +40,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         default=10.0,
         help="the summary scores predictions made after this minute of belt (default 10)",
     )
+    p.add_argument(
+        "--dump-labels",
+        metavar="FILE.npz",
+        help="keep every crop, label and prediction request the learner got, in order, for "
+        "`vegbot study` to re-run the learner on with other settings",
+    )
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser(
@@ -79,6 +85,12 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         "--per-minute",
         action="store_true",
         help="also print label accuracy for each minute of belt (a drifting clock shows here)",
+    )
+    p.add_argument(
+        "--reliability",
+        metavar="PNG",
+        help="also print the expected calibration error of p_remove against the task and the "
+        "worker (objects of Table II's window) and draw the reliability diagram here",
     )
     p.set_defaults(func=cmd_score)
 
@@ -140,6 +152,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.resume and not args.state_dir:
         raise ConfigError("--resume needs --state-dir (where the checkpoint is)")
+    if args.dump_labels and (args.resume or not cfg.learn.enabled):
+        raise ConfigError("--dump-labels needs a fresh learner: [learn] enabled, no --resume")
     summary = run_replay(
         cfg,
         args.events,
@@ -147,6 +161,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         state_dir=Path(args.state_dir) if args.state_dir else None,
         resume=args.resume,
         after_minute=args.after_minute,
+        record=Path(args.dump_labels) if args.dump_labels else None,
     )
     if not args.quiet:
         print("\n".join(summary.lines()))
@@ -191,6 +206,8 @@ def cmd_score(args: argparse.Namespace) -> int:
                 f"  minute {i:>3}: {100 * m.accuracy:6.2f}% of {m.judged} objects "
                 f"({m.unlabelled} unlabelled, {m.spurious} labels on non-objects)"
             )
+    if args.reliability:
+        _reliability(truth, events, args)
     return 0
 
 
@@ -201,6 +218,20 @@ def _size(text: str | None) -> tuple[int, int] | None:
     if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
         raise ConfigError(f"--size must be WIDTHxHEIGHT in pixels (e.g. 640x480), not {text!r}")
     return int(w), int(h)
+
+
+def _reliability(truth: object, events: list[dict[str, object]], args: argparse.Namespace) -> None:
+    from daemon.evaluate import calibration
+    from daemon.evaluate.score import object_records
+
+    records = [r for r in object_records(truth, events)  # type: ignore[arg-type]
+               if args.until_minute is None or r.t_enter < 60.0 * args.until_minute]
+    curves = {a: calibration.of_records(records, args.after_minute, a) for a in ("task", "worker")}
+    calibration.write_reliability(curves, args.reliability)
+    print(f"Calibration of p_remove, objects entering from minute {args.after_minute:g} "
+          f"(reliability diagram: {args.reliability})")
+    for name, c in curves.items():
+        print("\n".join(calibration.lines(c, f"against the {name}")))
 
 
 def cmd_detect(args: argparse.Namespace) -> int:

@@ -136,6 +136,10 @@ def add_subcommand(subparsers: Any) -> None:
     look.add_argument("--centre-truth", dest="truth_edges", action="store_false",
                       help="truth lists objects only while their centre is in view (the old "
                       "simulator's truth), not while any part is (docs/contracts.md)")
+    p.add_argument("--subtle", action="store_true",
+                   help="with task 0: the subtle defect task - defects of 1-10 %% in five looks on "
+                   "27 %% of objects, some on the hidden side, harmless freckles, stickers, stem "
+                   "scars and earth, a worker who misses small defects more often")
     p.set_defaults(func=run)
 
 
@@ -156,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
                       belt_width_cm=args.belt_width_cm, speed_cm_s=args.speed,
                       style=args.style, style_seed=args.style_seed,
                       belt_colour=args.belt_colour, truth_edges=args.truth_edges,
-                      hands=args.hands)
+                      hands=args.hands, subtle=args.subtle)
     show = sys.stderr.isatty()
     started = time.perf_counter()
 

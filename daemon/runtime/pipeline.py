@@ -61,16 +61,27 @@ def build_camera(
 
 
 def build_pipeline(
-    cfg: Config, state_dir: Path | None, *, resume: bool = False, deterministic: bool = True
+    cfg: Config,
+    state_dir: Path | None,
+    *,
+    resume: bool = False,
+    deterministic: bool = True,
+    record: Path | None = None,
 ) -> Pipeline:
     """The one place a pipeline is put together, for replay and live alike. With [learn]
     enabled and a state directory, it learns: a learner process and an inference thread whose
     models, checkpoints and state live under state_dir. deterministic: replay waits for each
-    prediction and hand-off, so the event stream is the same on every run; live never waits."""
+    prediction and hand-off, so the event stream is the same on every run; live never waits.
+    record: keep what the learner was given there, for `vegbot study`."""
     learning = None
     if cfg.learn.enabled and state_dir is not None:
         learning = LearningStage(
-            cfg.learn, state_dir, cfg.cameras.fps, resume=resume, deterministic=deterministic
+            cfg.learn,
+            state_dir,
+            cfg.cameras.fps,
+            resume=resume,
+            deterministic=deterministic,
+            record=record,
         )
     return Pipeline(cfg, learning)
 

@@ -115,15 +115,16 @@ def run_replay(
     state_dir: Path | None = None,
     resume: bool = False,
     after_minute: float = 10.0,
+    record: Path | None = None,
 ) -> ReplaySummary:
     """With [learn] enabled, the learner's models and checkpoint go to state_dir (a temporary
-    folder when None)."""
+    folder when None); `record` keeps what the learner was given, for `vegbot study`."""
     if not cfg.learn.enabled:
         return _replay(cfg, events_path, progress, None, after_minute)
     if state_dir is not None:
-        return _replay(cfg, events_path, progress, (Path(state_dir), resume), after_minute)
+        return _replay(cfg, events_path, progress, (Path(state_dir), resume), after_minute, record)
     with tempfile.TemporaryDirectory(prefix="vegbot-replay-") as tmp:
-        return _replay(cfg, events_path, progress, (Path(tmp), False), after_minute)
+        return _replay(cfg, events_path, progress, (Path(tmp), False), after_minute, record)
 
 
 def _replay(
@@ -132,6 +133,7 @@ def _replay(
     progress: bool,
     learn: tuple[Path, bool] | None,
     after_minute: float,
+    record: Path | None = None,
 ) -> ReplaySummary:
     sources = {
         name: open_source(
@@ -148,6 +150,7 @@ def _replay(
         None if learn is None else learn[0],
         resume=learn is not None and learn[1],
         deterministic=True,
+        record=record,
     )
     writer = EventWriter(events_path)
     counter = PrequentialCounter(60.0 * after_minute, cfg.learn.threshold)

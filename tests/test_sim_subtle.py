@@ -8,7 +8,7 @@ import pytest
 
 from daemon.sim import blemish
 from daemon.sim.bruise import STYLES, Bruise
-from daemon.sim.kinds import KIND_NAMES, bruise_map, make_sprite, random_look
+from daemon.sim.kinds import PAPER_KINDS, bruise_map, make_sprite, random_look
 from daemon.sim.scenario import SimOptions, plan, simulate
 
 PPC = 4.9
@@ -26,7 +26,7 @@ def test_defects_come_in_every_style_size_and_kind_some_hidden():
     share = len(defective) / len(looks)
     assert len(looks) > 1000 and abs(share - blemish.DEFECT_FRACTION) < 0.03
     assert {lk.bruise.style for lk in defective} == set(STYLES)
-    assert {lk.kind for lk in defective} == set(KIND_NAMES)
+    assert {lk.kind for lk in defective} == set(PAPER_KINDS)  # the default style's produce
     areas = np.array([lk.bruise.area for lk in defective])
     assert areas.min() < 0.015 and areas.max() > 0.095
     hidden = sum(lk.bruise.hidden for lk in defective)

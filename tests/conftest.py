@@ -25,7 +25,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def sim_minute(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("sim_minute")
-    simulate(folder, SimOptions(minutes=1.0, seed=5, task=1))
+    # Truth as the contract says: an object is listed while any part of it is in view.
+    simulate(folder, SimOptions(minutes=1.0, seed=5, task=1, truth_edges=True))
     return folder
 
 

@@ -13,8 +13,9 @@ def test_replay_scores_on_a_simulated_minute(sim_minute, replayed_minute):
     events, summary = replayed_minute
     assert summary.frames == {"anterior": 1800, "posterior": 1800}
     result = score(load_truth(sim_minute / "truth.json"), read_events(events))
+    assert result.detection_in_view is not None
     for cam in ("anterior", "posterior"):
-        assert result.detection[cam].accuracy >= 0.99, (cam, result.lines())
+        assert result.detection_in_view[cam].accuracy >= 0.99, (cam, result.lines())
     labels = result.labels
     assert labels.judged >= 50
     assert labels.accuracy >= 0.98, result.lines()
@@ -82,10 +83,11 @@ def test_replay_runs_on_a_mirrored_belt_at_another_scale(sim_minute, tmp_path):
             o["frames"][cam] = [
                 [f, half(639 - x), half(y), r / 2] for f, x, y, r in rows if f < 900
             ]
+    truth["width"], truth["height"] = 320, 240
     (tmp_path / "truth.json").write_text(json.dumps(truth))
     run_replay(load_config(tmp_path / "scene.toml"), tmp_path / "ev.jsonl", progress=False)
     result = score(load_truth(tmp_path / "truth.json"), read_events(tmp_path / "ev.jsonl"))
-    assert result.detection["anterior"].accuracy >= 0.97, result.lines()
+    assert result.detection_in_view["anterior"].accuracy >= 0.97, result.lines()
     assert result.labels.accuracy >= 0.95, result.lines()
 
 

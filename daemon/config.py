@@ -5,12 +5,13 @@ radius of the circumscribing circle, 64x64 crops)."""
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field
+import math
+import os
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from daemon.checked import Table
+from checkedtoml import Table, TableError, load_toml
 from daemon.errors import ConfigError
 
 DIRECTIONS = ("+x", "-x", "+y", "-y")
@@ -118,13 +119,74 @@ class LearnConfig:
     threshold: float = 0.5  # p_remove at or above this means "remove"
     export_every_steps: int = 25
     export_every_s: float = 10.0  # belt seconds; whichever of the two comes first
-    checkpoint_every_steps: int = 200
+    # Storage budget (docs/service.md): weights and optimiser every this many belt seconds, the
+    # class memories (tens of MB) every memory_every_s; each only if labels came since.
+    checkpoint_every_s: float = 900.0
+    memory_every_s: float = 14400.0
+    min_free_mb: float = 100.0  # below this free, checkpoints are skipped (serving goes on)
     # Replay: a model exported at step s serves predictions from step s + this, the hand-off
     # a live export takes, so replay is deterministic and the trainer may run ahead in parallel.
     handoff_steps: int = 3
     seed: int = 0
     train_threads: int = 1
     infer_threads: int = 1
+
+
+JET_MODES = ("observe", "assist", "active")
+
+
+@dataclass(frozen=True)
+class JetLane:
+    """One jet: the lateral span of the belt it covers (belt cm from the view centre line, left
+    of travel negative, as TrackSummary.across_cm) and the [io] lane whose coil drives it."""
+
+    from_cm: float
+    to_cm: float
+    io_lane: int
+
+
+# One lane across the whole belt, on [io] lane 0: what a scene config with only mode and
+# distance_cm runs with (DESIGN.md, "Jets").
+WHOLE_BELT = (JetLane(-math.inf, math.inf, 0),)
+
+
+@dataclass(frozen=True)
+class JetsConfig:
+    """The jets and the trust gate (docs/jets.md says how the defaults were chosen)."""
+
+    mode: str = "observe"
+    distance_cm: float = 0.0  # anterior view centre to the jet line; required unless observe
+    lanes: tuple[JetLane, ...] = WHOLE_BELT
+    # Pulse width: the time this fraction of the object's length takes to pass the jet at the
+    # current speed, centred on the object's centre, within [pulse_min_ms, pulse_max_ms].
+    pulse_cover: float = 0.5
+    pulse_min_ms: float = 10.0
+    pulse_max_ms: float = 60.0
+    # The pulse is handed to the I/O writer this long before its on-edge: later means a fresher
+    # speed estimate; it must exceed a frame interval plus the processing delay.
+    commit_s: float = 0.1
+    # No pulse while the belt is slower than this (its arrival is then unknown).
+    min_speed_cm_s: float = 5.0
+    audit_fraction: float = 0.1  # of would-fire objects, left to the worker on purpose
+    audit_seed: int = 0
+    # The trust gate (daemon/jets/gate.py): Wilson 95 % lower bounds over the last judged
+    # objects, per stratum of the model's decision.
+    keep_window: int = 200  # judged objects the model would keep
+    remove_window: int = 40  # judged objects the model would remove
+    agreement_bar: float = 0.93
+    precision_bar: float = 0.80
+    recall_bar: float = 0.70
+    change_window: int = 50  # recent judged would-keep objects that can prove a task change
+    hysteresis: float = 0.05  # closes once a bound is this far below its bar
+    stale_model_s: float = 300.0  # no new model for this long (run seconds) closes the gate
+
+
+@dataclass(frozen=True)
+class AuditConfig:
+    """Retention of the audit log (STATE/audit.db): the oldest rows go first."""
+
+    keep_days: float = 365.0
+    max_mb: float = 1000.0
 
 
 @dataclass(frozen=True)
@@ -138,10 +200,12 @@ class Config:
     crops: CropConfig = field(default_factory=CropConfig)
     learn: LearnConfig = field(default_factory=LearnConfig)
     io: Any = None  # firmware_io.config.IoConfig when an [io] table is present
+    jets: JetsConfig = field(default_factory=JetsConfig)
+    audit: AuditConfig = field(default_factory=AuditConfig)
 
     def resolve_source(self, source: str) -> str:
         """Relative file paths are relative to the config file, so a scene travels as a folder."""
-        if source.startswith("/dev/") or source.isdigit() or self.path is None:
+        if is_device(source) or self.path is None:
             return source
         p = Path(source)
         return str(p if p.is_absolute() else self.path.parent / p)
@@ -155,15 +219,9 @@ class Config:
 def load_config(path: str | Path) -> Config:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{p}: cannot read config file: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        data = load_toml(p)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
     try:
         return parse_config(data, p)
     except ConfigError as e:
@@ -171,6 +229,13 @@ def load_config(path: str | Path) -> Config:
 
 
 def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
+    try:
+        return _parse(data, path)
+    except TableError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _parse(data: dict[str, Any], path: Path | None) -> Config:
     root = Table(data, "")
     belt = _belt(root.table("belt", required=True))
     cameras = _cameras(root.table("cameras", required=True))
@@ -184,9 +249,53 @@ def parse_config(data: dict[str, Any], path: Path | None = None) -> Config:
         crops=_crops(root.table("crops")),
         learn=_learn(root.table("learn")),
         io=_io(root),
+        audit=_audit(root.table("audit")),
     )
+    cfg = replace(cfg, jets=_jets(root.table("jets"), cfg))
     root.check_unused()
+    _check_distinct_cameras(cfg)
     return cfg
+
+
+def schema_keys() -> set[str]:
+    """Every key a config may hold ("learn.lr", "io.lanes[].coil"), as the readers ask for
+    them: a config with every table present is read, and the readers record what they read."""
+    from checkedtoml import recording
+
+    sample = {
+        "belt": {},
+        "cameras": {"distance_cm": 90.0, "px_per_cm": 4.9, "anterior": {"source": "a.mp4"},
+                    "posterior": {"source": "p.mp4"}},
+        "io": {"lanes": [{"coil": 0, "name": "left"}]},
+    }
+    with recording() as keys:
+        _parse(sample, None)
+    return keys
+
+
+def is_device(source: str) -> bool:
+    """A V4L2 camera (anything under /dev/, or a bare index), not recorded footage."""
+    return source.startswith("/dev/") or source.isdigit()
+
+
+def _device_identity(source: str) -> str:
+    """The node a camera source ends at: /dev/v4l/by-id/... links resolve to /dev/videoN, and a
+    bare index N is /dev/videoN."""
+    if source.isdigit():
+        source = f"/dev/video{int(source)}"
+    return os.path.realpath(source)
+
+
+def _check_distinct_cameras(cfg: Config) -> None:
+    """Two cameras on one device would both read the same frames (or one would find it busy):
+    every object would be "kept" and nothing learned. Recorded footage may be shared (tests)."""
+    a, p = cfg.cameras.anterior.source, cfg.cameras.posterior.source
+    if is_device(a) and is_device(p) and _device_identity(a) == _device_identity(p):
+        same = _device_identity(a)
+        raise ConfigError(
+            f"cameras.posterior.source: {p!r} is the same device as cameras.anterior.source "
+            f"{a!r} ({same}); each camera needs its own"
+        )
 
 
 def _belt(t: Table) -> BeltConfig:
@@ -336,8 +445,10 @@ def _learn(t: Table) -> LearnConfig:
         export_every_steps=t.getint("export_every_steps", d.export_every_steps, minval=1,
                                     maxval=1_000_000),
         export_every_s=t.getfloat("export_every_s", d.export_every_s, above=0.0),
-        checkpoint_every_steps=t.getint("checkpoint_every_steps", d.checkpoint_every_steps,
-                                        minval=1, maxval=1_000_000),
+        checkpoint_every_s=t.getfloat("checkpoint_every_s", d.checkpoint_every_s, above=0.0,
+                                      maxval=1e7),
+        memory_every_s=t.getfloat("memory_every_s", d.memory_every_s, above=0.0, maxval=1e7),
+        min_free_mb=t.getfloat("min_free_mb", d.min_free_mb, minval=0.0, maxval=1e7),
         handoff_steps=t.getint("handoff_steps", d.handoff_steps, minval=0, maxval=100_000),
         seed=t.getint("seed", d.seed, minval=0, maxval=2**31 - 1),
         train_threads=t.getint("train_threads", d.train_threads, minval=1, maxval=64),
@@ -349,13 +460,85 @@ def _learn(t: Table) -> LearnConfig:
     return cfg
 
 
+def _audit(t: Table) -> AuditConfig:
+    d = AuditConfig()
+    cfg = AuditConfig(keep_days=t.getfloat("keep_days", d.keep_days, above=0.0, maxval=1e5),
+                      max_mb=t.getfloat("max_mb", d.max_mb, minval=1.0, maxval=1e7))
+    t.check_unused()
+    return cfg
+
+
 def _io(root: Table) -> Any:
     if not root.has("io"):
         return None
-    # firmware_io validates its own table so that pymodbus details stay inside that package.
-    from firmware_io.config import IoConfigError, parse_io_config
+    # firmware_io validates its own table so that pymodbus details stay inside that package;
+    # its IoConfigError is a TableError, which parse_config turns into ConfigError.
+    from firmware_io.config import parse_io_config
 
-    try:
-        return parse_io_config(root.raw("io"), "io")
-    except IoConfigError as e:
-        raise ConfigError(str(e)) from None
+    return parse_io_config(root.raw("io"), "io")
+
+
+def _jets(t: Table, cfg: Config) -> JetsConfig:
+    d = JetsConfig()
+    mode = t.getstr("mode", d.mode, choices=JET_MODES)
+    if mode == "observe" and not t.has("distance_cm"):
+        distance = d.distance_cm
+    else:
+        distance = t.getfloat("distance_cm", above=0.0, maxval=cfg.cameras.distance_cm)
+    io_lanes = len(cfg.io.lanes) if cfg.io is not None else 4  # [io]'s default: 4 dry-run lanes
+    max_on = cfg.io.max_on_ms if cfg.io is not None else 250.0
+    jets = JetsConfig(
+        mode=mode,
+        distance_cm=distance,
+        lanes=_jet_lanes(t, io_lanes),
+        pulse_cover=t.getfloat("pulse_cover", d.pulse_cover, above=0.0, maxval=2.0),
+        pulse_min_ms=t.getfloat("pulse_min_ms", d.pulse_min_ms, above=0.0, maxval=max_on),
+        pulse_max_ms=t.getfloat("pulse_max_ms", d.pulse_max_ms, above=0.0, maxval=max_on),
+        commit_s=t.getfloat("commit_s", d.commit_s, above=0.0, maxval=5.0),
+        min_speed_cm_s=t.getfloat("min_speed_cm_s", d.min_speed_cm_s, above=0.0, maxval=500.0),
+        audit_fraction=t.getfloat("audit_fraction", d.audit_fraction, minval=0.0, maxval=1.0),
+        audit_seed=t.getint("audit_seed", d.audit_seed, minval=0, maxval=2**31 - 1),
+        keep_window=t.getint("keep_window", d.keep_window, minval=10, maxval=100_000),
+        remove_window=t.getint("remove_window", d.remove_window, minval=10, maxval=100_000),
+        agreement_bar=t.getfloat("agreement_bar", d.agreement_bar, above=0.0, maxval=1.0),
+        precision_bar=t.getfloat("precision_bar", d.precision_bar, minval=0.0, maxval=1.0),
+        recall_bar=t.getfloat("recall_bar", d.recall_bar, minval=0.0, maxval=1.0),
+        change_window=t.getint("change_window", d.change_window, minval=10, maxval=100_000),
+        hysteresis=t.getfloat("hysteresis", d.hysteresis, minval=0.0, maxval=0.5),
+        stale_model_s=t.getfloat("stale_model_s", d.stale_model_s, above=0.0),
+    )
+    if jets.pulse_min_ms > jets.pulse_max_ms:
+        raise ConfigError(
+            f"{t.key('pulse_min_ms')}: {jets.pulse_min_ms:g} is above pulse_max_ms "
+            f"{jets.pulse_max_ms:g}"
+        )
+    t.check_unused()
+    return jets
+
+
+def _jet_lanes(t: Table, io_lanes: int) -> tuple[JetLane, ...]:
+    if not t.has("lanes"):
+        return WHOLE_BELT
+    raw = t.raw("lanes")
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{t.key('lanes')}: expected a non-empty array of tables "
+                          "[[jets.lanes]] with from_cm, to_cm, io_lane")
+    lanes = []
+    for i, item in enumerate(raw):
+        lt = type(t)(item, f"{t.key('lanes')}[{i}]")
+        lane = JetLane(
+            from_cm=lt.getfloat("from_cm", minval=-1000.0, maxval=1000.0),
+            to_cm=lt.getfloat("to_cm", minval=-1000.0, maxval=1000.0),
+            io_lane=lt.getint("io_lane", minval=0, maxval=io_lanes - 1),
+        )
+        if lane.to_cm <= lane.from_cm:
+            raise ConfigError(f"{lt.key('to_cm')}: {lane.to_cm:g} must be above from_cm "
+                              f"{lane.from_cm:g}")
+        lt.check_unused()
+        lanes.append(lane)
+    lanes.sort(key=lambda ln: ln.from_cm)
+    for a, b in zip(lanes, lanes[1:], strict=False):
+        if b.from_cm < a.to_cm:
+            raise ConfigError(f"{t.key('lanes')}: spans {a.from_cm:g}..{a.to_cm:g} and "
+                              f"{b.from_cm:g}..{b.to_cm:g} overlap")
+    return tuple(lanes)

@@ -1,5 +1,5 @@
-"""The event stream (docs/contracts.md, "Replay events"): one JSON object per line, one TypedDict
-per type.
+"""The event stream (docs/contracts.md, "Replay events"): one JSON object per line, one
+TypedDict per type.
 
 These are the types every stage writes and every reader (score, curves, the audit log) reads;
 extra keys beyond the contract's are ours and scorers may ignore them."""
@@ -47,7 +47,18 @@ class PredictionEvent(TypedDict):
     model: int  # version of the model that made it; 0 = none served yet
 
 
-Event = DetectionEvent | LabelEvent | PredictionEvent
+class RejectEvent(TypedDict):
+    type: Literal["reject"]
+    track: int  # the anterior track fired at
+    lane: int  # the [io] lane (the first, when the object spans two)
+    t_fire: float  # when the coil goes on, run seconds (the clock of every `t`)
+    lanes: list[int]  # ours: every lane fired
+    ms: float  # ours: pulse width
+    frame: int  # ours: the anterior frame when the pulse was scheduled
+    t: float
+
+
+Event = DetectionEvent | LabelEvent | PredictionEvent | RejectEvent
 
 
 class PredictionLedger:
@@ -56,16 +67,33 @@ class PredictionLedger:
     afterwards). The pipeline (for the audit log and the prequential score) and `vegbot score`
     both judge through it."""
 
-    def __init__(self) -> None:
-        self._latest: dict[int, PredictionEvent] = {}
+    # Predictions that will never be judged (the second track of a stitched object, a live
+    # prediction finishing after its label, a track that never reaches a label) must not pile up
+    # in a daemon that runs for a year. A label comes seconds after its prediction; this many
+    # outstanding predictions is over half an hour of a busy belt.
+    CAPACITY = 4096
+
+    def __init__(self, capacity: int = CAPACITY) -> None:
+        self.capacity = capacity
+        self._latest: dict[int, PredictionEvent] = {}  # insertion order: oldest first
+        self.forgotten = 0  # predictions dropped unjudged to stay within capacity
 
     def predicted(self, event: PredictionEvent) -> None:
+        self._latest.pop(event["track"], None)
         self._latest[event["track"]] = event
+        while len(self._latest) > self.capacity:
+            del self._latest[next(iter(self._latest))]
+            self.forgotten += 1
 
     def judge(self, track: int, label_t: float) -> PredictionEvent | None:
         """The prediction that counts for `track`'s label made at label_t; forgotten after."""
         p = self._latest.pop(track, None)
         return p if p is not None and p["t"] <= label_t else None
+
+    def keep_only(self, tracks: set[int]) -> None:
+        """Forget the predictions of every other track (live: those no label can come for)."""
+        for track in [t for t in self._latest if t not in tracks]:
+            del self._latest[track]
 
     def unlabelled(self) -> dict[int, PredictionEvent]:
         """Tracks predicted that have no label (yet): their latest prediction."""

@@ -1,15 +1,13 @@
 """Shared fixtures and helpers for the field-I/O tests (tests/test_io_*.py).
 
-Imported by those modules, not a conftest: they opt in with
-`from tests.io_fixtures import ...` and `pytestmark = pytest.mark.usefixtures("no_leaks")`.
+Imported by those modules, not a conftest: `from tests.io_fixtures import ...`. (The check for
+leaked threads and processes is in conftest.py and applies to every test.)
 """
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,42 +17,6 @@ import pytest
 
 from firmware_io.config import IoConfig, parse_io_config
 from firmware_io.simdevice import SimIoDevice
-
-
-def _live_children() -> set[int]:
-    """Live (non-zombie) child processes of this process, from /proc."""
-    me = str(os.getpid())
-    kids: set[int] = set()
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[1] == me and fields[0] != "Z":
-            kids.add(int(entry))
-    return kids
-
-
-@pytest.fixture
-def no_leaks() -> Iterator[None]:
-    """Fail a test that leaves threads or child processes running."""
-    threads_before = set(threading.enumerate())
-    kids_before = _live_children()
-    yield
-    deadline = time.monotonic() + 3.0
-    while True:
-        threads = [t for t in threading.enumerate() if t not in threads_before and t.is_alive()]
-        kids = _live_children() - kids_before
-        if not threads and not kids:
-            return
-        if time.monotonic() > deadline:
-            break
-        time.sleep(0.02)
-    pytest.fail(f"test left running: threads {[t.name for t in threads]}, "
-                f"child processes {sorted(kids)}")
 
 
 def need(tool: str) -> str:
@@ -130,6 +92,35 @@ def pulses(edges: list[tuple[float, int, bool]], coil: int) -> list[tuple[float,
             spans.append((on, t))
             on = None
     return spans
+
+
+class ManualClock:
+    """A monotonic clock that moves only when told to, for the writer's timing tests: each step
+    wakes the writers attached and waits until they have written everything due, so what they
+    wrote and when (on this clock) does not depend on how busy the machine is."""
+
+    def __init__(self, start: float = 1000.0) -> None:
+        self.t = start
+        self._writers: list[Any] = []
+
+    def __call__(self) -> float:
+        return self.t
+
+    def attach(self, writer: Any) -> None:
+        self._writers.append(writer)
+        self.settle()
+
+    def settle(self) -> None:
+        for w in self._writers:
+            w.wake()
+            assert w.wait_settled(5.0), "the writer did not settle"
+
+    def run(self, seconds: float, step: float = 0.001) -> None:
+        """Advance by `seconds` in steps of `step`, letting the writers catch up at each."""
+        end = self.t + seconds
+        while self.t < end:
+            self.t = min(self.t + step, end)
+            self.settle()
 
 
 def wait_for(cond: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:

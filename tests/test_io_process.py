@@ -17,10 +17,9 @@ import pytest
 
 from firmware_io.outputs import open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import no_leaks, pulses, sim, tcp_config, wait_for
+from tests.io_fixtures import pulses, sim, tcp_config, wait_for
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -87,8 +86,9 @@ def test_a_dead_io_process_is_replaced(sim: SimIoDevice,
         first = out.health()["io_pid"]
         with caplog.at_level(logging.ERROR, logger="vegbot.io"):
             os.kill(first, signal.SIGKILL)
+            # ready: the new process has been through its first connect and all-off
             assert wait_for(lambda: out.health().get("io_restarts") == 1
-                            and out.health()["connected"], 5)
+                            and out.health()["connected"] and out.health()["ready"], 5)
         assert out.health()["io_pid"] != first
         assert "exited unexpectedly" in caplog.text
         # The new process starts by writing every lane off, then works as before.

@@ -12,10 +12,9 @@ import pytest
 from firmware_io.config import IoConfig, parse_io_config
 from firmware_io.outputs import Outputs, open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import mbpoll_coils, no_leaks, pty_pair, pulses, wait_for
+from tests.io_fixtures import mbpoll_coils, pty_pair, pulses, wait_for
 
-__all__ = ["no_leaks", "pty_pair"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["pty_pair"]
 
 PairFactory = Callable[[str], tuple[str, str]]
 
@@ -83,7 +82,7 @@ def test_silent_line_is_one_outage(line: tuple[SimIoDevice, str],
         assert "no reply" in out.health()["last_error"]
         dev.go_silent(False)
         assert wait_for(lambda: out.health()["connected"], 3)
-    events = [getattr(r, "io_event", None) for r in caplog.records]
+    events = [getattr(r, "IO_EVENT", None) for r in caplog.records]
     assert events.count("outage_start") == 1 and events.count("outage_end") == 1
 
 

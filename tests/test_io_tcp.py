@@ -16,10 +16,9 @@ from firmware_io.config import IoConfig
 from firmware_io.modbus_bus import ModbusTcpBus
 from firmware_io.outputs import Outputs, open_outputs
 from firmware_io.simdevice import SimIoDevice
-from tests.io_fixtures import mbpoll_coils, no_leaks, pulses, sim, tcp_config, wait_for
+from tests.io_fixtures import mbpoll_coils, pulses, sim, tcp_config, wait_for
 
-__all__ = ["no_leaks", "sim"]
-pytestmark = pytest.mark.usefixtures("no_leaks")
+__all__ = ["sim"]
 
 FAST = {"reconnect_min_ms": 10, "reconnect_max_ms": 100, "timeout_ms": 50}
 
@@ -36,7 +35,7 @@ def io(sim: SimIoDevice) -> Iterator[tuple[Outputs, SimIoDevice, IoConfig]]:
 
 
 def link_records(caplog: pytest.LogCaptureFixture, event: str) -> list[logging.LogRecord]:
-    return [r for r in caplog.records if getattr(r, "io_event", None) == event]
+    return [r for r in caplog.records if getattr(r, "IO_EVENT", None) == event]
 
 
 def longest_span_ms(dev: SimIoDevice, coils: tuple[int, ...]) -> float:

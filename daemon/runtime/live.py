@@ -23,32 +23,41 @@ from typing import Any
 from daemon.config import Config
 from daemon.errors import EX_IOERR, VegbotError
 from daemon.events import EventWriter
+from daemon.jets.live import LiveJets, open_jet_outputs
 from daemon.runtime.audit import AuditLog, AuditRow
 from daemon.runtime.pipeline import CAMERAS, JudgedLabel, Output, Pipeline, build_pipeline
 from daemon.runtime.sd_notify import Notifier, watchdog_interval
-from daemon.sources.capture import Capture
+from daemon.sources.capture import Capture, outages_text
 from daemon.sources.merge import EndOfStreams, Merger
 from daemon.sources.paced import PacedFileSource
-from daemon.sources.source import FrameSource, V4L2Source
+from daemon.sources.reopen import ReopeningCamera
+from daemon.sources.source import FrameSource
 
 log = logging.getLogger("vegbot.live")
 
 STATUS_S = 2.0  # how often STATUS= is refreshed
+TRUST_LOG_S = 60.0  # how often the jets' state goes to the journal
 # Frames buffered per camera (~0.27 s at 30 fps): enough to ride out a scheduling stall on a
 # busy machine, short enough that a processing thread that is really behind drops, not lags.
 QUEUE_DEPTH = 8
-JOIN_S = 10.0  # longest wait for a thread at shutdown (systemd's stop timeout is longer)
+# systemd/vegbot.service has TimeoutStopSec=20: the threads (the learner's last checkpoint
+# included, daemon/learn/process.py STOP_TIMEOUT_S) get this long together, which leaves a few
+# seconds to commit the audit log's queued rows and close it, last.
+STOP_BUDGET_S = 14.0
 
 
 class AuditError(VegbotError):
     exit_code = EX_IOERR
 
 
-def open_live_source(source: str, fps: float, timestamps: str | None = None) -> FrameSource:
+def open_live_source(
+    source: str, fps: float, camera: str = "", timestamps: str | None = None
+) -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
-    otherwise recorded footage played at its real rate."""
+    reopened by its stable name if it is lost; otherwise recorded footage played at its real
+    rate."""
     if source.startswith("/dev/") or source.isdigit():
-        return V4L2Source(source, fps)
+        return ReopeningCamera(source, fps, camera=camera)
     return PacedFileSource(source, fps, timestamps)
 
 
@@ -64,9 +73,11 @@ class Processor:
     """The processing thread: merged frames through the pipeline; labels to audit/events/log."""
 
     def __init__(
-        self, pipe: Pipeline, merger: Merger, audit: AuditLog, events: EventWriter
+        self, pipe: Pipeline, merger: Merger, audit: AuditLog, events: EventWriter,
+        jets: LiveJets | None = None,
     ) -> None:
         self.pipe = pipe
+        self.jets = jets
         self.merger = merger
         self.audit = audit
         self.events = events
@@ -84,6 +95,7 @@ class Processor:
                     continue
                 name, frame = item
                 self._handle(self.pipe.process(name, frame))
+                self._forget_unlabellable()
                 self.stats.per_camera[name] += 1
                 self.stats.frames += 1
         except EndOfStreams:
@@ -103,6 +115,13 @@ class Processor:
         self.events.write_all(out.events)
         for judged in out.labels:
             self._label(judged)
+
+    def _forget_unlabellable(self) -> None:
+        """Keep predictions only of tracks the observer may still label. The second track of a
+        stitched object is folded into the first and never labelled under its own id; a
+        prediction that finishes after its label has nowhere to go. Live, both would stay in
+        the ledger for the life of the daemon (replay reports them at the end instead)."""
+        self.pipe.ledger.keep_only({tr.id for tr in self.pipe.observer.pending})
 
     def _label(self, judged: JudgedLabel) -> None:
         label, tr, pred = judged.label, judged.label.track, judged.prediction
@@ -125,6 +144,7 @@ class Processor:
                 labelled_at=time.time(),
                 prediction=pred["p_remove"] if served and pred is not None else None,
                 model_version=str(pred["model"]) if served and pred is not None else None,
+                **(self.jets.audit_fields(tr.id) if self.jets is not None else {}),
             )
         )
         verdict = "removed by the worker" if label.removed else "kept"
@@ -146,22 +166,27 @@ class LiveDaemon:
         audit: AuditLog,
         events: EventWriter,
         notifier: Notifier,
+        jets: LiveJets | None = None,
     ) -> None:
         self.wake = threading.Condition()
         self.captures = {n: Capture(n, sources[n], self.wake, QUEUE_DEPTH) for n in CAMERAS}
         self.merger = Merger(self.captures, self.wake)
-        self.processor = Processor(pipe, self.merger, audit, events)
+        self.jets = jets
+        self.processor = Processor(pipe, self.merger, audit, events, jets)
         self.audit = audit
         self.notifier = notifier
         self.ready = False
         self.started = False  # from here on the capture threads own (and close) the sources
         self._watchdog_s = watchdog_interval()
         self._pinged_frames = 0
+        self._polls_at_ping = 0
         self._next_ping = 0.0
         self._status_at = (time.monotonic(), 0)
 
     def run(self, stop: threading.Event) -> None:
         base = time.monotonic()
+        if self.jets is not None:
+            self.jets.start(base)
         self.started = True
         for cap in self.captures.values():
             cap.start(base)
@@ -170,6 +195,7 @@ class LiveDaemon:
         # tenth of the watchdog interval later than due.
         tick = min((self._watchdog_s or 1.0) / 5, 0.2)
         next_status = time.monotonic() + STATUS_S
+        next_trust = time.monotonic() + TRUST_LOG_S
         try:
             while self.processor.thread.is_alive() and not stop.wait(tick):
                 self._maybe_ready()
@@ -177,6 +203,9 @@ class LiveDaemon:
                 if time.monotonic() >= next_status:
                     self.notifier.status(self.status_line())
                     next_status += STATUS_S
+                if self.jets is not None and time.monotonic() >= next_trust:
+                    self.jets.log_trust()
+                    next_trust += TRUST_LOG_S
                 if self.audit.error:
                     raise AuditError(self.audit.error)
         finally:
@@ -193,12 +222,15 @@ class LiveDaemon:
 
     def _maybe_ping(self) -> None:
         # Only a loop that has processed frames since the last ping earns one: a hung pipeline
-        # or a stuck merge then gets the unit restarted by systemd.
+        # or a stuck merge then gets the unit restarted by systemd. While a camera is being
+        # reopened, the merge loop turning is progress enough (both may be gone).
         frames, now = self.processor.stats.frames, time.monotonic()
+        polls = self.merger.polls
         if not self.ready or self._watchdog_s is None or now < self._next_ping:
             return
-        if frames > self._pinged_frames:
-            self._pinged_frames = frames
+        waiting = bool(self.merger.gone()) and polls > self._polls_at_ping
+        if frames > self._pinged_frames or waiting:
+            self._pinged_frames, self._polls_at_ping = frames, polls
             self._next_ping = now + self._watchdog_s
             self.notifier.watchdog()
 
@@ -217,6 +249,16 @@ class LiveDaemon:
         if learning is not None:
             st = learning.learner.stats
             line += f"; learner step {st.done} ({st.skipped} skipped), model {learning.model}"
+            state = learning.learner.state
+            if state != "running" or st.restarts:
+                line += f"; learner {state}, {st.restarts} restarts"
+                if st.labels_dropped:
+                    line += f", {st.labels_dropped} labels dropped"
+        gone = outages_text(self.captures)
+        if gone:
+            line += f"; {gone}"
+        if self.jets is not None and self.jets.cfg.jets.mode != "observe":
+            line += "; " + self.processor.pipe.jets.status()
         return line
 
     def dropped(self) -> int:
@@ -228,10 +270,13 @@ class LiveDaemon:
         # about half a second) would be pushed out of the full queues and counted as dropped.
         for cap in self.captures.values():
             cap.stop()
+        deadline = time.monotonic() + STOP_BUDGET_S
         self.processor.stop.set()
-        self.processor.thread.join(JOIN_S)
+        self.processor.thread.join(max(0.1, deadline - time.monotonic()))
+        if self.processor.thread.is_alive():
+            log.error("processing thread did not finish its flush in %.0f s", STOP_BUDGET_S)
         for cap in self.captures.values():
-            if not cap.join(JOIN_S):
+            if not cap.join(max(0.1, deadline - time.monotonic())):
                 log.warning("%s: capture thread did not stop", cap.source.name)
         s = self.processor.stats
         queue_drops = ", ".join(f"{c.dropped} {n}" for n, c in self.captures.items())
@@ -255,8 +300,9 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     sources = _open_sources(cfg)
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
+    outputs = None
     try:
-        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path))
+        audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
         events = EventWriter(events_path)
         notifier = Notifier()
         for name, src in sources.items():
@@ -266,7 +312,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
         pipe = build_pipeline(cfg, state_dir, resume=True, deterministic=False)
         if pipe.learning is not None:
             log.info("learner process %d started", pipe.learning.learner.pid)
-        daemon = LiveDaemon(pipe, sources, audit, events, notifier)
+        outputs = open_jet_outputs(cfg)
+        daemon = LiveDaemon(pipe, sources, audit, events, notifier, LiveJets(pipe, outputs))
         stop = threading.Event()
         with _stop_on_signals(stop) as signals:
             daemon.run(stop)
@@ -276,6 +323,8 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
             log.info("all footage played")
         return 0
     finally:
+        if outputs is not None:
+            outputs.close()  # all off, whatever else failed
         _close(sources, audit, events, notifier, daemon is not None and daemon.started)
 
 
@@ -284,7 +333,9 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     try:
         for name in CAMERAS:
             path = cfg.resolve_source(getattr(cfg.cameras, name).source)
-            sources[name] = open_live_source(path, cfg.cameras.fps, cfg.timestamps_of(name))
+            sources[name] = open_live_source(
+                path, cfg.cameras.fps, name, cfg.timestamps_of(name)
+            )
     except BaseException:
         for src in sources.values():
             src.close()
@@ -299,9 +350,6 @@ def _close(
     notifier: Notifier | None,
     started: bool,
 ) -> None:
-    if audit is not None:
-        audit.close()
-        log.info("%s: %d objects recorded", audit.path, audit.written)
     if events is not None:
         events.close()
     if notifier is not None:
@@ -309,6 +357,9 @@ def _close(
     if not started:  # otherwise each capture thread has closed its own source
         for src in sources.values():
             src.close()
+    if audit is not None:  # last: every label decided before the stop reaches it
+        audit.close()
+        log.info("%s: %d objects recorded", audit.path, audit.written)
 
 
 class _stop_on_signals:

@@ -9,21 +9,27 @@ each stage knows nothing of the others.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from daemon.config import Config, DetectConfig, Point, TrackConfig
 from daemon.events import Event, PredictionEvent, PredictionLedger
+from daemon.jets.stage import JetStage
 from daemon.learn.stage import LearningStage
 from daemon.observe import Label, Observer
 from daemon.sources.source import Frame
+from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
 from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
+# A posterior gap longer than this (camera unplugged and reopened, or stalled) makes its span of
+# belt blind to the observer. Longer than a queue's worth of dropped frames (~0.27 s live).
+GAP_S = 0.5
 
 
 @dataclass
@@ -96,6 +102,7 @@ class Pipeline:
     cfg: Config
     learning: LearningStage | None = None
     belt: BeltMotion = field(init=False)
+    clocks: Clocks = field(init=False)
     observer: Observer = field(init=False)
     cameras: dict[str, Camera] = field(default_factory=dict)
     frames: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CAMERAS, 0))
@@ -105,9 +112,12 @@ class Pipeline:
 
     def __post_init__(self) -> None:
         self.belt = BeltMotion(self.cfg.belt.speed_cm_s)
+        self.clocks = Clocks(self.cfg.cameras.fps, self.belt)
+        self.jets = JetStage(self.cfg, self.clocks)
         self._ids = itertools.count(1)
         self._last_posterior = (0, 0.0)
         self._last_anterior = (0, 0.0)
+        self._last_posterior_odo: float | None = None
         self.observer = Observer(
             self.cfg.observe,
             self.cfg.cameras.distance_cm,
@@ -170,17 +180,36 @@ class Pipeline:
                 self.learning.on_anterior_frame(frame.index, t)
         self._finished(update.finished, frame.index, t)
         if name == "posterior":
+            self._posterior_gap(t)
             self._last_posterior = (frame.index, t)
             out += self._labelled(self.observer.update(frame.index, t))
+            for track in self.observer.drain_unlabelled():
+                # Left unlabelled (it passed while the posterior camera was gone): its
+                # prediction is never judged; judging it now with no label forgets it.
+                self.ledger.judge(track.id, -math.inf)
         out += self._predictions()
+        out.events += self._jets(out.events, t)
         return out
+
+    def _jets(self, events: list[Event], t: float) -> list[Event]:
+        alive = None if self.learning is None else self.learning.learner.alive
+        return list(self.jets.step(events, self._last_anterior[0], t, alive))
+
+    def _posterior_gap(self, t: float) -> None:
+        odo = self.belt.odometer(t)
+        last = self._last_posterior_odo
+        if last is not None and t - self._last_posterior[1] > GAP_S:
+            self.observer.blind(last, odo)
+        self._last_posterior_odo = odo
 
     def _labelled(self, labels: list[Label]) -> Output:
         out = Output()
         for label in labels:
             out.events.append(label.event())
             out.labels.append(JudgedLabel(label, self.ledger.judge(label.track.id, label.t)))
-            if self.learning is not None:
+            # A label the jets may have caused never trains (daemon/jets/stage.py).
+            trainable = self.jets.on_label(label.track.id, label.removed, label.t)
+            if trainable and self.learning is not None:
                 self.learning.on_label(label.track, label.removed)
         return out
 
@@ -196,6 +225,7 @@ class Pipeline:
         for tr in tracks:
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
+                self.jets.on_track(tr)
                 if self.learning is not None:
                     self.learning.predict(tr, frame, t)
                 self.observer.add_anterior(tr)
@@ -218,4 +248,5 @@ class Pipeline:
         self.observer.finish()
         out += self._predictions()
         out += self._predictions(final=True)
+        self.jets.flush()
         return out

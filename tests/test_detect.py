@@ -1,4 +1,3 @@
-import cv2
 import numpy as np
 import pytest
 
@@ -98,53 +97,3 @@ def test_touching_discs_are_split_but_a_banana_is_not():
     assert sorted(round(b.cx / 10) for b in blobs) == [25, 33]
     banana = ellipse(bg, 320, 240, 70, 16, 20)
     assert len(det.detect(banana, learn=False)) == 1
-
-
-def moving_belt(length: int = 3200, seed: int = 3, stains: int = 0) -> np.ndarray:
-    """A long textured belt strip (grain and wear), with faint darker stains if asked."""
-    rng = np.random.default_rng(seed)
-    tex = cv2.GaussianBlur(rng.normal(0, 1, (480, length)).astype(np.float32), (0, 0), 4)
-    strip = 60 + 8 * tex / tex.std()
-    for _ in range(stains):
-        spot = np.zeros_like(strip)
-        cx, cy = int(rng.integers(100, length - 100)), int(rng.integers(40, 440))
-        cv2.ellipse(spot, (cx, cy), (int(rng.integers(12, 40)), int(rng.integers(8, 25))),
-                    float(rng.uniform(0, 180)), 0, 360, 1.0, -1)
-        strip -= 7 * cv2.GaussianBlur(spot, (0, 0), 4)  # ~12 % darker: juice, soil
-    return np.dstack([np.clip(strip, 0, 255).astype(np.uint8)] * 3)
-
-
-def belt_window(strip: np.ndarray, travel_px: float) -> np.ndarray:
-    # The belt moves +x: the window slides back along the strip.
-    x0 = int(travel_px)
-    return strip[:, strip.shape[1] - 640 - x0 : strip.shape[1] - x0].copy()
-
-
-def test_a_large_uniform_object_on_a_slow_belt_is_not_absorbed():
-    # 7 cm/s at 90 fps and 10 px/cm: 0.8 px a frame. MOG2 alone takes the inside of a uniform
-    # white part into its background long before the part has crossed the view.
-    det = Detector(DetectConfig(), (640, 480), None, 10.0)
-    strip = moving_belt()
-    whole = seen = 0
-    for k in range(1400):
-        frame = belt_window(strip, 0.8 * k)
-        left = -260 + 0.8 * (k - 60)
-        if k >= 60:
-            cv2.rectangle(frame, (int(left), 170), (int(left) + 250, 310), (235, 235, 235), -1)
-        blobs = det.detect(cv2.GaussianBlur(frame, (3, 3), 0))
-        if 5 < left < 385:  # wholly in view
-            seen += 1
-            (b,) = blobs if len(blobs) == 1 else (None,)
-            whole += b is not None and abs(b.cx - left - 125) < 25 and abs(b.cy - 240) < 25
-    assert seen > 400 and whole == seen
-
-
-def test_stains_travelling_with_the_belt_are_not_objects_but_produce_is():
-    det = Detector(DetectConfig(), (640, 480), None, 10.0)
-    strip = moving_belt(stains=40)
-    ghosts = 0
-    for k in range(150):  # 16 px a frame: 50 cm/s at 30 fps
-        ghosts += len(det.detect(belt_window(strip, 16 * k)))
-    assert ghosts == 0
-    plum = disc(belt_window(strip, 16 * 150), 320, 240, 25, colour=(70, 40, 90))  # dark, small
-    assert len(det.detect(plum)) == 1

@@ -9,8 +9,7 @@ seam travelling with the belt is part of the belt's spread; produce is not.
 The model learns only where no object lies, so an object that moves slowly, or a large uniform
 one whose inside looks the same frame after frame, is not learned into the belt (a per-pixel
 mixture model of a static scene, MOG2, takes it in within a few seconds). Under an object the
-model's mean still creeps on, slowly, so that a lasting change of the scene is taken in at last;
-its spread learns from belt alone.
+model still learns, slowly, so that a lasting change of the scene is taken in at last.
 
 It runs on a coarse grid (every other pixel of the detector's image, so grid pixel (i, j) is image
 pixel (2i, 2j)): blob contrast is a median over many pixels, and the grid costs a quarter of the
@@ -22,11 +21,9 @@ import cv2
 import numpy as np
 
 # Learning rates per frame: the belt's mean and spread settle over a few seconds of belt at
-# 30 fps. Under an object the mean creeps so slowly that a pixel covered for a thousand frames
-# (a large object on a slow belt) drifts by a tenth of the object's contrast, too little to leave
-# a ghost behind it, yet a lasting change of the scene is taken in within minutes.
+# 30 fps; under an object, twenty times slower.
 RATE = 0.02
-RATE_UNDER_OBJECT = 1e-4
+RATE_UNDER_OBJECT = RATE / 20
 # A pixel's own spread is floored at sensor noise plus compression (grey levels, BGR distance),
 # so a belt that was even for a while does not make noise look like an object.
 MIN_SPREAD = 4.0
@@ -73,7 +70,6 @@ class BeltModel:
         under = (objects > 0).astype(np.uint8)
         belt = 1 - under
         squared = cv2.multiply(distance, distance)
-        cv2.accumulateWeighted(frame, self.mean, fast, mask=belt)
-        cv2.accumulateWeighted(squared, self.var, fast, mask=belt)
-        # Under an object only the mean creeps on; its spread is the belt's, not the object's.
-        cv2.accumulateWeighted(frame, self.mean, RATE_UNDER_OBJECT, mask=under)
+        for rate, where in ((fast, belt), (RATE_UNDER_OBJECT, under)):
+            cv2.accumulateWeighted(frame, self.mean, rate, mask=where)
+            cv2.accumulateWeighted(squared, self.var, rate, mask=where)

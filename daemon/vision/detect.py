@@ -18,14 +18,9 @@ from daemon.vision.split import split_blob
 
 # An object stands out of the belt by this much, in the median over its blob: in BGR distance
 # (a camera's noise and compression stay well below it), and in units of the belt's own spread
-# at those pixels (seams, stains and grain travelling with the belt are that spread; the spread
-# is an RMS distance over three channels, so two of them are about 3.5 standard deviations).
+# at those pixels (seams, stains and grain travelling with the belt are that spread).
 MIN_CONTRAST = 18.0
-MIN_CONTRAST_SPREADS = 2.0
-# A single pixel must stand out further to be foreground on the belt model's word alone (where
-# MOG2 has taken it in): the belt's own tails reach past two spreads in a few pixels of every
-# frame, and a blob's median does not.
-PLAIN_SPREADS = 3.0
+MIN_CONTRAST_SPREADS = 3.0
 
 
 @dataclass(frozen=True)
@@ -132,24 +127,17 @@ class Detector:
         fg = self.mog.apply(small, learningRate=-1 if learn else 0)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
+        mask = cv2.bitwise_and(mask, self.roi_mask)
+        if self._open is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
+        if self._close is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
         coarse = self.belt.coarse(small)
         dist = self.belt.distance(coarse)
         ready = self.belt.frames > 1
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
-            # MOG2 takes in what looks the same frame after frame: the inside of a large uniform
-            # object on a slow belt. The belt model does not learn under objects, so what stands
-            # plainly out of the belt stays foreground however long it lies in one place.
-            plain = dist >= np.maximum(MIN_CONTRAST, PLAIN_SPREADS * self._spread)
-            plain_u8 = plain.astype(np.uint8) * np.uint8(255)
-            big = cv2.resize(plain_u8, self.small_size, interpolation=cv2.INTER_NEAREST)
-            mask = cv2.bitwise_or(mask, big)
-        mask = cv2.bitwise_and(mask, self.roi_mask)
-        if self._open is not None:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
-        if self._close is not None:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:

@@ -34,6 +34,7 @@ CHECKPOINT_FORMAT = 1
 PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
 PLATT_WINDOW = 300  # objects whose prequential margins the Platt fit uses (about 5 min of belt)
 PLATT_MIN = 40  # objects, of both classes, before the fit replaces the prior shift
+RIDGE = 1.0  # weight of the Platt fit's pull towards the identity, in objects
 
 
 class ExportError(Exception):
@@ -277,18 +278,19 @@ class Trainer:
 
 
 def _logistic_1d(m: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
-    """Weighted logistic regression of y on m by Newton's method, with Platt's targets (not 0
-    and 1 but (n+ + 1)/(n+ + 2) and 1/(n- + 2)) so that separable data gives a finite fit."""
-    pos, neg = float(w[y > 0.5].sum()), float(w[y < 0.5].sum())
-    t = np.where(y > 0.5, (pos + 1) / (pos + 2), 1 / (neg + 2))
-    a, b = 0.0, 0.0  # p = 1/2 everywhere: Newton's method converges from here
+    """Weighted logistic regression of y on m by Newton's method, with a weak ridge towards the
+    identity (a = 1, b = 0, worth one object) so that separable data gives a finite fit. Not
+    Platt's softened targets: on a task the net separates they hold every p_remove away from 0
+    and 1 and cost calibration (ECE 0.09 on the kind task, where the objects really are sure)."""
+    a, b = 1.0, 0.0
     for _ in range(50):
         p = 1.0 / (1.0 + np.exp(-np.clip(a * m + b, -30.0, 30.0)))
-        g = w * (p - t)
-        h = w * p * (1 - p) + 1e-9
-        grad = np.array([(g * m).sum(), g.sum()])
-        hess = np.array([[(h * m * m).sum(), (h * m).sum()], [(h * m).sum(), h.sum()]])
-        step = np.linalg.solve(hess + 1e-6 * np.eye(2), grad)
+        g = w * (p - y)
+        h = w * p * (1 - p)
+        grad = np.array([(g * m).sum() + RIDGE * (a - 1.0), g.sum() + RIDGE * b])
+        hess = np.array([[(h * m * m).sum() + RIDGE, (h * m).sum()],
+                         [(h * m).sum(), h.sum() + RIDGE]])
+        step = np.linalg.solve(hess, grad)
         step *= min(1.0, 2.0 / max(1e-12, float(np.abs(step).max())))  # no leap past the data
         a, b = a - float(step[0]), b - float(step[1])
         if abs(step).max() < 1e-6:

@@ -10,8 +10,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
-
 from daemon.config import load_config, schema_keys
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,10 +77,7 @@ def test_unit_example_loads_as_shipped() -> None:
 
 def test_readme_sample_names_every_key() -> None:
     missing = sorted(schema_keys() - named_keys(readme_sample()))
-    if missing:
-        # README.md is integrated by the lead, not edited on helper branches. Until it names
-        # every key this is an expected failure; the lead drops this branch when it does.
-        pytest.xfail(f"README's sample config does not name: {', '.join(missing)}")
+    assert not missing, f"README's sample config does not name: {', '.join(missing)}"
 
 
 def test_no_sample_names_a_key_the_readers_do_not_know() -> None:

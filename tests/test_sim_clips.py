@@ -105,7 +105,8 @@ def test_truth_frames_are_in_the_image_and_in_the_video(plain, hard):
                 assert idx == sorted(set(idx))
                 for frame, cx, cy, radius in rows:
                     assert 0 <= frame < n
-                    assert 0 <= cx < 640 and 0 <= cy < 480
+                    # Listed while any part is in view: the circle reaches into the image.
+                    assert -radius < cx < 640 + radius and -radius < cy < 480 + radius
                     assert 22 <= radius <= 70
 
 
@@ -153,8 +154,10 @@ def test_objects_are_drawn_where_truth_says(plain):
     out, truth, _ = plain
     checked = 0
     for cam in ("anterior", "posterior"):
-        samples = [(o["id"], row) for o in truth["objects"]
-                   for row in o["frames"][cam][:: max(1, len(o["frames"][cam]) // 3)]]
+        # Rows whose centre is in the image: the colour is sampled round the centre.
+        rows = {o["id"]: [r for r in o["frames"][cam] if 0 <= r[1] < 640 and 0 <= r[2] < 480]
+                for o in truth["objects"]}
+        samples = [(oid, row) for oid, rs in rows.items() for row in rs[:: max(1, len(rs) // 3)]]
         frames = _frames(out / f"{cam}.mp4", [row[0] for _, row in samples] + [0])
         for oid, (frame, cx, cy, radius) in samples:
             assert _saturated_near(frames[frame], cx, cy, radius) > 0.2, (oid, cam, frame)
@@ -239,9 +242,13 @@ def test_dropped_frames_are_knowable_from_the_timestamps_the_scene_names(plain, 
     cfg = load_config(out / "scene.toml")
     for cam in ("anterior", "posterior"):
         src = open_source(cfg.resolve_source(f"{cam}.mp4"), opts.fps, cfg.timestamps_of(cam))
-        stamps = [f.t for f in src]
+        stamps = {f.index: f.t for f in src}
         src.close()
-        assert stamps == pytest.approx([k / opts.fps for k in truth["frame_ticks"][cam]], abs=1e-6)
+        ticks = truth["frame_ticks"][cam]
+        # Every frame in the file is stamped with its tick; corrupt ones the source skipped
+        # (counted) are simply absent.
+        assert len(stamps) + src.stats.rejected + src.stats.corrupt == len(ticks)
+        assert all(t == pytest.approx(ticks[i] / opts.fps, abs=1e-6) for i, t in stamps.items())
     plain_out = plain[0]
     assert "timestamps" not in (plain_out / "scene.toml").read_text()
     assert not list(plain_out.glob("*.timestamps.txt"))

@@ -125,7 +125,9 @@ class TrustGate:
                 self.open = True
                 self.opened += 1
                 log.warning("trust gate OPEN at t=%.1f s: %s", t, b.describe(),
-                            extra=_fields("open", b))
+                            extra={"JETS_GATE": "open", "GATE_AGREEMENT": round(b.agreement, 4),
+                               "GATE_PRECISION": round(b.precision, 4),
+                               "GATE_RECALL": round(b.recall, 4)})
                 return True
             return None
         low = [n for n, h, bar in zip(("agreement", "precision", "recall"), have, bars,
@@ -137,12 +139,8 @@ class TrustGate:
             self.closed += 1
             why = stale if stale is not None else ", ".join(low) + " below the bar"
             log.warning("trust gate CLOSED at t=%.1f s (%s): %s", t, why, b.describe(),
-                        extra=_fields("closed", b))
+                        extra={"JETS_GATE": "closed", "GATE_AGREEMENT": round(b.agreement, 4),
+                               "GATE_PRECISION": round(b.precision, 4),
+                               "GATE_RECALL": round(b.recall, 4)})
             return False
         return None
-
-
-def _fields(state: str, b: Bounds) -> dict[str, object]:
-    # journald keeps only upper-case field names (NOTES.md)
-    return {"JETS_GATE": state, "GATE_AGREEMENT": round(b.agreement, 4),
-            "GATE_PRECISION": round(b.precision, 4), "GATE_RECALL": round(b.recall, 4)}

@@ -372,7 +372,10 @@ def _load(path: Path) -> dict[str, Any]:
     try:
         ck = torch.load(path, weights_only=True)
     except Exception as e:  # torch raises many kinds for a damaged or unsafe file
-        raise CheckpointError(f"{path}: unreadable checkpoint: {e}") from None
+        # torch's messages run to a paragraph; the error is one line (the first says what).
+        first = next((line.strip() for line in str(e).splitlines() if line.strip()), "")
+        why = first or type(e).__name__
+        raise CheckpointError(f"{path}: unreadable checkpoint: {why}") from None
     if not isinstance(ck, dict):
         raise CheckpointError(f"{path}: not a vegbot checkpoint")
     return ck

@@ -91,20 +91,22 @@ class ReplaySummary:
 
 
 class GapCounter:
-    """Frames each camera lost, read off its stamps: a step of more than 1.5 frame periods holds
-    round(step * fps) - 1 missing frames (undecodable ones included). Counted for the summary
-    only: the clock is the stamps."""
+    """Frames each camera lost, read off its stamps: the stamps stepped by more frame periods
+    than the file's positions did. A frame that is in the file but was skipped (undecodable,
+    or rejected as no picture) moves both, so it is no gap. Counted for the summary only: the
+    clock is the stamps."""
 
     def __init__(self, fps: float) -> None:
         self.fps = fps
         self.missing = dict.fromkeys(CAMERAS, 0)
-        self._last: dict[str, float] = {}
+        self._last: dict[str, Frame] = {}
 
     def see(self, camera: str, frame: Frame) -> None:
         last = self._last.get(camera)
-        self._last[camera] = frame.t
-        if last is not None and (frame.t - last) * self.fps > 1.5:
-            self.missing[camera] += round((frame.t - last) * self.fps) - 1
+        self._last[camera] = frame
+        if last is not None:
+            periods = round((frame.t - last.t) * self.fps)
+            self.missing[camera] += max(0, periods - (frame.index - last.index))
 
 
 def run_replay(

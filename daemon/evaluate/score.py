@@ -432,16 +432,20 @@ def _score_labels(truth: Truth, events: list[dict[str, Any]], votes: Votes) -> L
     best = _strongest(labels, track_obj)  # object -> its strongest labelled track
     s = LabelScore(spurious=sum(tr not in track_obj for tr in labels))
     for o in _judgeable(truth):
-        s.judged += 1
-        s.actually_removed += o.removed
-        if o.id not in best:
-            s.unlabelled += 1
-            continue
-        said = labels[best[o.id]][0]
-        s.correct += said == o.removed
-        s.labelled_removed += said
-        s.true_removed += said and o.removed
+        _judge_label(s, o, labels[best[o.id]][0] if o.id in best else None)
     return s
+
+
+def _judge_label(s: LabelScore, o: Any, said: bool | None) -> None:
+    """One judged object into `s`: `said` is its label (None: it has none)."""
+    s.judged += 1
+    s.actually_removed += o.removed
+    if said is None:
+        s.unlabelled += 1
+        return
+    s.correct += said == o.removed
+    s.labelled_removed += said
+    s.true_removed += said and o.removed
 
 
 def label_minutes(truth: Truth, events: list[dict[str, Any]]) -> list[LabelScore]:
@@ -462,15 +466,7 @@ def label_minutes(truth: Truth, events: list[dict[str, Any]]) -> list[LabelScore
             minutes[min(len(minutes) - 1, int(t // 60))].spurious += 1
     for o in judged:
         s = minutes[int(o.frames["anterior"][0][0] / truth.fps // 60)]
-        s.judged += 1
-        s.actually_removed += o.removed
-        if o.id not in best:
-            s.unlabelled += 1
-            continue
-        said = labels[best[o.id]][0]
-        s.correct += said == o.removed
-        s.labelled_removed += said
-        s.true_removed += said and o.removed
+        _judge_label(s, o, labels[best[o.id]][0] if o.id in best else None)
     return minutes
 
 

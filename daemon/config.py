@@ -159,7 +159,7 @@ class JetLane:
 
 
 # One lane across the whole belt, on [io] lane 0: what a scene config with only mode and
-# distance_cm runs with (DESIGN.md, "Jets").
+# distance_cm runs with (docs/jets.md).
 WHOLE_BELT = (JetLane(-math.inf, math.inf, 0),)
 
 

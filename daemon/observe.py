@@ -19,6 +19,10 @@ from daemon.events import LabelEvent
 from daemon.vision.belt import BeltMotion
 from daemon.vision.track import TrackSummary
 
+# Anterior tracks waiting for their posterior verdict, at most. A verdict comes seconds after
+# the anterior view; this is many minutes of a busy belt.
+MAX_PENDING = 1000
+
 
 @dataclass
 class ObserveStats:
@@ -85,15 +89,25 @@ class Observer:
         if odo_to > odo_from:
             self.blind_spans.append((odo_from, odo_to))
 
-    def add_anterior(self, track: TrackSummary) -> None:
+    def add_anterior(self, track: TrackSummary) -> int:
+        """Files the track for a label; returns the id the label will come under (another
+        track's, when this one is that object's second)."""
         for i, other in enumerate(self.pending):
             if self._same_object(other, track):
                 # One object, two tracks (it merged with a neighbour for a few frames and the
                 # tracker lost it): one label, under the first id, which its detections carry.
                 self.pending[i] = _stitch(other, track)
                 self.stats.stitched += 1
-                return
+                return other.id
         self.pending.append(track)
+        if len(self.pending) > MAX_PENDING:
+            # Only a posterior camera that is gone while the anterior one goes on lets tracks
+            # pile up here (a label is normally seconds away): the oldest go unlabelled.
+            oldest = min(self.pending, key=lambda tr: tr.mark_cm)
+            self.pending.remove(oldest)
+            self.unlabelled.append(oldest)
+            self.stats.blind += 1
+        return track.id
 
     def _same_object(self, a: TrackSummary, b: TrackSummary) -> bool:
         """One after the other in the same place on the belt, in the same colour: an object

@@ -132,3 +132,27 @@ def test_a_stranger_of_another_shape_or_colour_does_not_keep_a_removed_object():
         obs.add_posterior(look(2, "posterior", 90.0, across=5.0, **other))  # a neighbour
         labels, _ = drive(belt, obs, 8.0)
         assert [(e["track"], e["removed"]) for e in labels] == [(1, True)], other
+
+
+def test_a_second_track_of_one_object_is_filed_under_the_first():
+    obs = observer(BeltMotion(50.0))
+    first = replace(summary(1, "anterior", 10.0), first_frame=0, last_frame=9)
+    second = replace(summary(2, "anterior", 10.3), first_frame=12, last_frame=20)
+    beside = replace(summary(3, "anterior", 30.0), first_frame=12, last_frame=20)
+    assert obs.add_anterior(first) == 1
+    assert obs.add_anterior(second) == 1  # stitched: its label, and any jet, are the first's
+    assert obs.add_anterior(beside) == 3
+    assert [tr.id for tr in obs.pending] == [1, 3] and obs.stats.stitched == 1
+
+
+def test_pending_tracks_are_bounded_while_no_posterior_frame_comes():
+    from daemon.observe import MAX_PENDING
+
+    obs = observer(BeltMotion(50.0))
+    for i in range(MAX_PENDING + 5):
+        # Apart on the belt and in time: each its own object.
+        obs.add_anterior(replace(summary(i + 1, "anterior", 20.0 * i), first_frame=3 * i,
+                                 last_frame=3 * i + 1))
+    assert len(obs.pending) == MAX_PENDING
+    assert [tr.id for tr in obs.drain_unlabelled()] == [1, 2, 3, 4, 5]
+    assert obs.stats.blind == 5

@@ -35,10 +35,10 @@ from daemon.vision.track import TrackSummary
 
 log = logging.getLogger("vegbot.jets")
 
-DEFAULT_VALVE_MS = 10.0
+DEFAULT_VALVE_MS = 10.0  # [io] valve_response_ms's default, when there is no [io] table
 # Objects waiting for their label: far more than ever cross between the views at once; a track
 # the observer never labels (end of a stream, a lost posterior) must not grow memory forever.
-PENDING_MAX = 5000  # [io] valve_response_ms's default, when there is no [io] table
+PENDING_MAX = 5000
 
 
 @dataclass

@@ -174,9 +174,6 @@ class Pipeline:
         moving = self.belt.speed_cm_s >= self.cfg.detect.freeze_below_cm_s
         t = self.clock(frame)
         blobs = cam.detector.detect(frame.image, learn=moving)
-        if blobs is None:
-            self.belt.advance(t, [])
-            return Output()
         crops = None
         if name == "anterior":
             size = self.cfg.crops.size
@@ -236,10 +233,12 @@ class Pipeline:
         for tr in tracks:
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
-                self.jets.on_track(tr)
                 if self.learning is not None:
                     self.learning.predict(tr, frame, t)
-                self.observer.add_anterior(tr)
+                if self.observer.add_anterior(tr) == tr.id:
+                    # A stitched object's second track gets no decision of its own: the object
+                    # has one (its first track's), one pulse at most, and one label.
+                    self.jets.on_track(tr)
             else:
                 self.observer.add_posterior(tr)
 
@@ -255,9 +254,13 @@ class Pipeline:
                 self._finished(update.finished, *last)
         # Every posterior track is finished now: no verdict has to wait for one to settle.
         self.observer.settle_cm = 0.0
-        out += self._labelled(self.observer.update(*self._last_posterior))
-        self.observer.finish()
-        out += self._predictions()
-        out += self._predictions(final=True)
-        self.jets.flush()
+        try:
+            out += self._labelled(self.observer.update(*self._last_posterior))
+            self.observer.finish()
+            out += self._predictions()
+        finally:
+            # Whatever failed above, the learner still gets its last checkpoint and the
+            # inference thread stops.
+            out += self._predictions(final=True)
+            self.jets.flush()
         return out

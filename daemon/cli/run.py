@@ -1,4 +1,5 @@
-"""`vegbot run`: the live daemon (observe mode), as systemd's vegbot.service starts it."""
+"""`vegbot run`: the live daemon, as systemd's vegbot.service starts it: it labels, learns, and
+fires the jets in assist or active mode ([jets], docs/jets.md)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,11 @@ from daemon.errors import EX_USAGE, VegbotError
 
 DESCRIPTION = """\
 Watch the belt with both cameras of --config: detect, track, label which objects the worker
-removed, and record each labelled object in the audit log (STATE_DIR/audit.db). Observe mode:
-nothing is learned and no jet fires yet.
+removed, and record each labelled object in the audit log (STATE_DIR/audit.db). The labels
+train the net in a learner process (not those the jets may have caused), and each new model
+serves the predictions from then on. The jets fire
+per [jets] mode: "observe" (the default) never fires, "assist" fires while the trust gate is
+open, "active" at every predicted removal (docs/jets.md).
 
 A camera `source` under /dev/ (/dev/videoN, /dev/v4l/by-id/...) or a bare number N is a V4L2
 webcam. Anything else (a video file or an image folder, e.g. a scene.toml from `vegbot

@@ -38,7 +38,7 @@ Start here:
   vegbot errors --truth DIR/truth.json --events ev.jsonl
                                                 Table I's errors sorted into kinds
   vegbot run --config vegbot.toml --state-dir DIR
-                                                the live daemon under systemd (observe mode)
+                                                the live daemon under systemd
   vegbot audit hourly --since 7d                the audit log: last, hourly, models, export
   vegbot io status --config vegbot.toml         check the Modbus jet outputs
   vegbot io pulse --config vegbot.toml --lane 0 fire one jet to check the wiring

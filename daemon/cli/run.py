@@ -37,7 +37,7 @@ class UsageError(VegbotError):
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
-        help="the live daemon: both cameras, labels to the audit log (observe mode)",
+        help="the live daemon: both cameras, labels, learning, jets (per [jets] mode)",
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

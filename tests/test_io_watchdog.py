@@ -120,7 +120,11 @@ def test_io_process_sigkilled_mid_pulse(sim: SimIoDevice, armed: bool) -> None:
         if armed:
             assert on_ms <= cfg.max_on_ms
             assert sim.watchdog()["expiries"] == 1
-            assert out.health()["module_watchdog"] == "200 ms, status running"  # re-armed
+            # Re-armed by the new I/O process, just after it connects (health may be read
+            # between the two).
+            assert wait_for(
+                lambda: out.health()["module_watchdog"] == "200 ms, status running", 5
+            ), out.health()["module_watchdog"]
         else:
             assert on_ms > cfg.pulse_ms  # nothing but the restart could end it
         sim._on_edge = None

@@ -97,3 +97,24 @@ def test_touching_discs_are_split_but_a_banana_is_not():
     assert sorted(round(b.cx / 10) for b in blobs) == [25, 33]
     banana = ellipse(bg, 320, 240, 70, 16, 20)
     assert len(det.detect(banana, learn=False)) == 1
+
+
+def test_a_painted_line_is_not_an_object_but_a_disc_beside_it_is():
+    # A 0.8 cm wide stripe of paint, long and plainly darker than the belt (no produce is
+    # thinner than 1.4 cm), and an apple-sized disc of the same paint colour.
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg)
+    frame = disc(bg, 450, 240, 40)
+    frame[100:380, 200:210] = 20
+    blobs = det.detect(frame)
+    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
+    assert det.stats.thin == 1
+
+
+def test_an_object_coming_into_view_as_a_sliver_is_kept():
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg)
+    (b,) = det.detect(disc(bg, -68, 240, 80))  # a 12 px sliver of a large part
+    assert b.clipped

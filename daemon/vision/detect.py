@@ -59,6 +59,7 @@ class DetectStats:
     frames: int = 0
     blobs: int = 0
     faint: int = 0  # blobs dropped as no more than the belt's own marks (stains, seams, grain)
+    thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
@@ -154,6 +155,19 @@ class Detector:
         spread = float(np.median(self._spread[gy, gx]))
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
 
+    def _thin(self, piece: np.ndarray) -> bool:
+        """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
+        seam's edge or a streak travels with the belt, but no fruit or vegetable is that thin."""
+        # Padded so that the piece's own border counts as its outline.
+        padded = cv2.copyMakeBorder(piece, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+        inscribed = float(cv2.distanceTransform(padded, cv2.DIST_L2, 3).max())
+        return inscribed < self.min_radius_small
+
+    def _at_border(self, piece: np.ndarray, x: int, y: int) -> bool:
+        # An object coming into view is a sliver at first: thinness says nothing there.
+        h, w = piece.shape
+        return bool(np.any(piece & (self.inner_mask[y : y + h, x : x + w] == 0)))
+
     def _blobs(self, mask: np.ndarray, small: np.ndarray, ready: bool) -> list[Blob]:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         blobs: list[Blob] = []
@@ -162,6 +176,9 @@ class Detector:
             if area < self.min_area_small:
                 continue
             piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
+            if self._thin(piece) and not self._at_border(piece, x, y):
+                self.stats.thin += 1
+                continue
             if ready and not self._stands_out(piece, x, y):
                 self.stats.faint += 1
                 continue

@@ -45,6 +45,7 @@ class DetectSummary:
     seconds: float
     speed_cm_s: float
     track_ids: list[int]
+    marks: int = 0  # tracks that came round again with the belt loop: marks of the belt
 
     def lines(self) -> list[str]:
         return [
@@ -52,6 +53,7 @@ class DetectSummary:
             f"tracks      {self.tracks} objects ({self.detections} detections; "
             f"{self.noise_tracks} short-lived blobs and {self.intrusions} never "
             "seen whole (hands, arms) ignored)",
+            f"belt marks  {self.marks} tracks came round again with the belt loop, ignored",
             f"belt        {self.speed_cm_s:.1f} cm/s estimated",
             f"speed       {self.frames / max(self.seconds, 1e-9):.0f} frames/s",
         ]
@@ -98,10 +100,13 @@ def run_detect(
             if blobs is not None:
                 update = view.tracker.update(frame.index, frame.t, blobs)
                 belt.advance(frame.t, update.speed_samples)
-                for e in update.detections:
+                kept = view.marks.detections(update, blobs)
+                for e in kept:
                     writer_events.write(e)
                     ids.add(e["track"])
-                detections += len(update.detections)
+                detections += len(kept)
+                for tr in update.finished:
+                    view.marks.finished(tr)
                 drawn = list(zip(blobs, update.blob_tracks, strict=True))
             if video is not None:
                 caption = f"frame {frame.index}  tracks {len(ids)}"
@@ -109,9 +114,10 @@ def run_detect(
             bar.step()
         if view is not None:
             update = view.tracker.flush()
-            writer_events.write_all(update.detections)
-            detections += len(update.detections)
-            ids.update(e["track"] for e in update.detections)
+            kept = view.marks.detections(update, [])
+            writer_events.write_all(kept)
+            detections += len(kept)
+            ids.update(e["track"] for e in kept)
     finally:
         source.close()
         writer_events.close()
@@ -129,6 +135,7 @@ def run_detect(
         seconds=time.perf_counter() - t0,
         speed_cm_s=belt.speed_cm_s,
         track_ids=sorted(ids),
+        marks=view.marks.marks.stats.marks if view else 0,
     )
 
 

@@ -24,6 +24,7 @@ from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
+from daemon.vision.marks import MarkFilter
 from daemon.vision.track import Tracker, TrackSummary
 
 CAMERAS = ("anterior", "posterior")
@@ -37,6 +38,7 @@ class Camera:
     geom: BeltFrame
     detector: Detector
     tracker: Tracker
+    marks: MarkFilter
 
 
 def build_camera(
@@ -57,7 +59,8 @@ def build_camera(
     w, h = size
     geom = BeltFrame(direction, px_per_cm, w, h)
     detector = Detector(detect, (w, h), roi, px_per_cm)
-    return Camera(geom, detector, Tracker(name, track, geom, belt, ids, keep_crops))
+    tracker = Tracker(name, track, geom, belt, ids, keep_crops)
+    return Camera(geom, detector, tracker, MarkFilter(geom, belt))
 
 
 def build_pipeline(
@@ -180,13 +183,14 @@ class Pipeline:
             crops = [None if b.clipped else crop_object(frame.image, b, size) for b in blobs]
         update = cam.tracker.update(frame.index, t, blobs, crops)
         self.belt.advance(t, update.speed_samples)
-        out = Output(events=list(update.detections))
-        self.detections[name] += len(update.detections)
+        detections = cam.marks.detections(update, blobs)
+        out = Output(events=list(detections))
+        self.detections[name] += len(detections)
         if name == "anterior":
             self._last_anterior = (frame.index, t)
             if self.learning is not None:
                 self.learning.on_anterior_frame(frame.index, t)
-        self._finished(update.finished, frame.index, t)
+        self._finished(cam, update.finished, frame.index, t)
         if name == "posterior":
             self._posterior_gap(t)
             self._last_posterior = (frame.index, t)
@@ -229,8 +233,10 @@ class Pipeline:
             self.ledger.predicted(p)
         return Output(events=list(made))
 
-    def _finished(self, tracks: list[TrackSummary], frame: int, t: float) -> None:
+    def _finished(self, cam: Camera, tracks: list[TrackSummary], frame: int, t: float) -> None:
         for tr in tracks:
+            if cam.marks.finished(tr):
+                continue  # a mark of the belt, come round again with the loop
             self.track_counts[tr.camera] += 1
             if tr.camera == "anterior":
                 if self.learning is not None:
@@ -248,10 +254,11 @@ class Pipeline:
             cam = self.cameras.get(name)
             if cam is not None:
                 update = cam.tracker.flush()
-                out.events += update.detections
-                self.detections[name] += len(update.detections)
+                detections = cam.marks.detections(update, [])
+                out.events += detections
+                self.detections[name] += len(detections)
                 last = self._last_anterior if name == "anterior" else self._last_posterior
-                self._finished(update.finished, *last)
+                self._finished(cam, update.finished, *last)
         # Every posterior track is finished now: no verdict has to wait for one to settle.
         self.observer.settle_cm = 0.0
         try:

@@ -64,6 +64,8 @@ class ReplaySummary:
     offset_cm: float
     learning: LearningSummary | None = None
     jets: str | None = None  # the jets' state at the end; None in observe mode
+    marks: dict[str, int] = field(default_factory=dict)  # tracks that were marks of the belt
+    loop_cm: dict[str, float | None] = field(default_factory=dict)
 
     @property
     def fps(self) -> float:
@@ -86,8 +88,14 @@ class ReplaySummary:
             f"unexplained   {self.orphans} posterior objects with no anterior origin",
             f"belt          {self.speed_cm_s:.1f} cm/s at the end; distance correction "
             f"{self.offset_cm:+.1f} cm",
+            f"belt marks    {self.marks.get(a, 0)}/{self.marks.get(p, 0)} tracks came round "
+            f"again with the loop ({_loop(self.loop_cm.get(a))}/{_loop(self.loop_cm.get(p))})",
         ] + (self.learning.lines() if self.learning else []) + (
             [f"jets          {self.jets}"] if self.jets else [])
+
+
+def _loop(cm: float | None) -> str:
+    return "loop not seen" if cm is None else f"loop {cm:.0f} cm"
 
 
 class GapCounter:
@@ -219,6 +227,8 @@ def _replay(
         moved=obs.moved,
         orphans=obs.orphans,
         splits=sum(c.detector.stats.splits for c in pipe.cameras.values()),
+        marks={n: c.marks.marks.stats.marks for n, c in pipe.cameras.items()},
+        loop_cm={n: c.marks.marks.stats.loop_cm for n, c in pipe.cameras.items()},
         seconds=seconds,
         belt_time_s=last_t + 1.0 / cfg.cameras.fps,
         speed_cm_s=pipe.belt.speed_cm_s,

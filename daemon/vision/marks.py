@@ -1,0 +1,193 @@
+"""Marks of the belt itself, recognised because they come round again with the belt loop.
+
+A painted line, a bar, a dot or a seam travels with the belt exactly like produce, and in one
+frame a flat mark and a flat object look alike (no shading, no shadow under diffuse light). What
+no object does is come back: the belt is a loop, so a mark passes the camera again after one loop
+of travel, at the same place across the belt, with the same size, shape and colour. Produce
+passes once.
+
+So every finished track leaves a signature (where it was on the belt by the odometer, across
+the belt, size, elongation, chromaticity). Pairs of alike signatures vote for the travel between
+them; the loop length is the travel most votes agree on. Once it is known, a new track alike to
+one seen a loop (or two) earlier at that belt position is a mark: it is not an object, though it
+keeps the memory fresh. Nothing is suppressed before the loop has been seen to repeat, so a
+belt with no marks (or one never seen twice) is left exactly as it was."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from daemon.events import DetectionEvent
+from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.detect import Blob
+from daemon.vision.track import TrackSummary, TrackUpdate
+
+# Alike: the same thing seen again. A mark seen on the next loop differs only by noise in
+# placement (a pixel or two) and by the odometer's drift over a loop.
+ACROSS_CM = 1.0
+RADIUS_RATIO = 1.15
+ELONGATION_RATIO = 1.25
+CHROMA = 0.03
+# A mark judged at its first few detections, against one seen a loop ago at that belt position
+# (to a few cm along and a cm across): its outline may be looser (a thin line comes and goes in
+# pieces, its box with them), its colour may not.
+SHAPE_SLACK = 1.5
+# The travel between two passes of one mark agrees to this share of the loop (the odometer's
+# error over a loop: speed estimated to about a per cent), and never better than a few cm.
+LOOP_TOLERANCE = 0.01
+MIN_TOLERANCE_CM = 5.0
+# A loop is at least this many view lengths: the belt runs round two pulleys beyond the views.
+MIN_LOOP_VIEWS = 2.0
+# Alike pairs that must agree on the loop length before any track is called a mark, and how
+# many times more than chance would put there. Unrelated produce alike by chance spreads its
+# votes evenly over every travel (more of them the longer it runs); a belt's marks stack on one.
+MIN_VOTES = 5
+OVER_CHANCE = 8.0
+MEMORY = 600  # signatures kept: a few loops of a marked belt, hours of produce
+VOTES = 600
+
+
+@dataclass(frozen=True)
+class Signature:
+    belt_cm: float  # odometer reading when it was at the view centre
+    across_cm: float
+    radius_cm: float
+    elongation: float
+    chroma: tuple[float, float, float]
+
+    def alike(self, other: Signature, slack: float = 1.0) -> bool:
+        return (
+            abs(self.across_cm - other.across_cm) <= ACROSS_CM
+            and _ratio(self.radius_cm, other.radius_cm) <= RADIUS_RATIO**slack
+            and _ratio(self.elongation, other.elongation) <= ELONGATION_RATIO**slack
+            and max(abs(a - b) for a, b in zip(self.chroma, other.chroma, strict=True)) <= CHROMA
+        )
+
+
+@dataclass
+class MarkStats:
+    marks: int = 0  # tracks recognised as marks of the belt
+    loop_cm: float | None = None
+
+
+class BeltMarks:
+    def __init__(self, view_cm: float) -> None:
+        self.min_loop_cm = MIN_LOOP_VIEWS * view_cm
+        self._seen: deque[Signature] = deque(maxlen=MEMORY)
+        self._votes: deque[float] = deque(maxlen=VOTES)
+        self.stats = MarkStats()
+
+    @property
+    def loop_cm(self) -> float | None:
+        return self.stats.loop_cm
+
+    def _tolerance(self, travel_cm: float) -> float:
+        return max(MIN_TOLERANCE_CM, LOOP_TOLERANCE * travel_cm)
+
+    def is_mark(self, sig: Signature) -> bool:
+        """Whether this track is something seen one or two loops ago at this belt position."""
+        loop = self.stats.loop_cm
+        if loop is None:
+            return False
+        for old in self._seen:
+            travel = sig.belt_cm - old.belt_cm
+            for k in (1, 2):
+                on_loop = abs(travel - k * loop) <= self._tolerance(k * loop)
+                if on_loop and sig.alike(old, SHAPE_SLACK):
+                    return True
+        return False
+
+    def add(self, sig: Signature) -> None:
+        """Take in a finished track (a mark's too: the memory stays fresh)."""
+        for old in self._seen:
+            travel = sig.belt_cm - old.belt_cm
+            if travel >= self.min_loop_cm and sig.alike(old):
+                self._votes.append(travel)
+        self._seen.append(sig)
+        self.stats.loop_cm = self._loop()
+
+    def _loop(self) -> float | None:
+        """The travel most alike pairs agree on (the shortest, of equal support: twice the loop
+        gathers votes too), or None while fewer than MIN_VOTES agree."""
+        if len(self._votes) < MIN_VOTES:
+            return None
+        votes = np.sort(np.fromiter(self._votes, np.float64))
+        tol = np.maximum(MIN_TOLERANCE_CM, LOOP_TOLERANCE * votes)
+        lo = np.searchsorted(votes, votes - tol, side="left")
+        hi = np.searchsorted(votes, votes + tol, side="right")
+        support = hi - lo
+        i = int(np.argmax(support))  # the first of the best: the shortest travel
+        span = max(float(votes[-1] - votes[0]), 2 * float(tol[i]))
+        chance = len(votes) * 2 * float(tol[i]) / span
+        if support[i] < max(MIN_VOTES, OVER_CHANCE * chance):
+            return None
+        return float(np.median(votes[lo[i] : hi[i]]))
+
+
+def _ratio(a: float, b: float) -> float:
+    lo, hi = min(a, b), max(a, b)
+    return math.inf if lo <= 0 else hi / lo
+
+
+class MarkFilter:
+    """One camera's marks: decides each track once, at its first detections, and holds back the
+    detections (and the finished track) of those that are marks of the belt."""
+
+    def __init__(self, geom: BeltFrame, belt: BeltMotion) -> None:
+        self.geom = geom
+        self.belt = belt
+        self.marks = BeltMarks(2 * geom.half_view_cm())
+        self._verdicts: dict[int, bool] = {}
+        self._chroma: dict[int, list[tuple[float, float, float]]] = {}
+
+    def detections(self, update: TrackUpdate, blobs: list[Blob]) -> list[DetectionEvent]:
+        """The update's detections less those of marks."""
+        for blob, tid in zip(blobs, update.blob_tracks, strict=True):
+            if tid is not None and tid not in self._verdicts and not blob.clipped:
+                self._chroma.setdefault(tid, []).append(_chroma(blob.colour))
+        fresh: dict[int, list[DetectionEvent]] = {}
+        for ev in update.detections:
+            tid = int(ev["track"])
+            if tid not in self._verdicts:
+                fresh.setdefault(tid, []).append(ev)
+        for tid, events in fresh.items():
+            chroma = self._chroma.pop(tid, [])
+            self._verdicts[tid] = bool(chroma) and self.marks.is_mark(
+                self._signature(events, chroma)
+            )
+        out = [ev for ev in update.detections if not self._verdicts[int(ev["track"])]]
+        self.marks.stats.marks += sum(1 for tid in fresh if self._verdicts[tid])
+        return out
+
+    def finished(self, track: TrackSummary) -> bool:
+        """Takes a finished track in; True if it is a mark (not an object)."""
+        self._chroma.pop(track.id, None)
+        mark = self._verdicts.pop(track.id, False)
+        self.marks.add(
+            Signature(track.mark_cm, track.across_cm, track.radius_cm, track.elongation,
+                      track.chroma)
+        )
+        return mark
+
+    def _signature(
+        self, events: list[DetectionEvent], chroma: list[tuple[float, float, float]]
+    ) -> Signature:
+        g = self.geom
+        belt = [self.belt.odometer(float(e["t"])) - g.along_cm(e["cx"], e["cy"]) for e in events]
+        across = [g.across_cm(e["cx"], e["cy"]) for e in events]
+        radius = [0.5 * math.hypot(e["w"], e["h"]) / g.px_per_cm for e in events]
+        elong = [max(e["w"], e["h"]) / max(min(e["w"], e["h"]), 1e-6) for e in events]
+        c = np.median(np.array(chroma), axis=0)
+        return Signature(
+            float(np.median(belt)), float(np.median(across)), float(np.median(radius)),
+            float(np.median(elong)), (float(c[0]), float(c[1]), float(c[2])),
+        )
+
+
+def _chroma(colour: tuple[float, float, float]) -> tuple[float, float, float]:
+    s = max(sum(colour), 1e-6)
+    return colour[0] / s, colour[1] / s, colour[2] / s

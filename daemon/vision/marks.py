@@ -40,6 +40,11 @@ SHAPE_SLACK = 1.5
 # error over a loop: speed estimated to about a per cent), and never better than a few cm.
 LOOP_TOLERANCE = 0.01
 MIN_TOLERANCE_CM = 5.0
+# A track is a mark when it lies where an alike one lay a loop ago to within this many spreads
+# of the loop's votes (how well the odometer registers the belt over a loop: a few mm at a
+# steady speed, more where the speed changes), and never closer than MIN_MATCH_CM (placement).
+MATCH_SPREADS = 4.0
+MIN_MATCH_CM = 2.0
 # A loop is at least this many view lengths: the belt runs round two pulleys beyond the views.
 MIN_LOOP_VIEWS = 2.0
 # Alike pairs that must agree on the loop length before any track is called a mark, and how
@@ -72,6 +77,7 @@ class Signature:
 class MarkStats:
     marks: int = 0  # tracks recognised as marks of the belt
     loop_cm: float | None = None
+    match_cm: float = MIN_MATCH_CM  # along the belt, per loop of travel
 
 
 class BeltMarks:
@@ -96,7 +102,7 @@ class BeltMarks:
         for old in self._seen:
             travel = sig.belt_cm - old.belt_cm
             for k in (1, 2):
-                on_loop = abs(travel - k * loop) <= self._tolerance(k * loop)
+                on_loop = abs(travel - k * loop) <= k * self.stats.match_cm
                 if on_loop and sig.alike(old, SHAPE_SLACK):
                     return True
         return False
@@ -108,13 +114,14 @@ class BeltMarks:
             if travel >= self.min_loop_cm and sig.alike(old):
                 self._votes.append(travel)
         self._seen.append(sig)
-        self.stats.loop_cm = self._loop()
+        self._loop()
 
-    def _loop(self) -> float | None:
-        """The travel most alike pairs agree on (the shortest, of equal support: twice the loop
-        gathers votes too), or None while fewer than MIN_VOTES agree."""
+    def _loop(self) -> None:
+        """The loop: the travel most alike pairs agree on (the shortest, of equal support: twice
+        the loop gathers votes too), and how closely they agree; None while too few agree."""
+        self.stats.loop_cm = None
         if len(self._votes) < MIN_VOTES:
-            return None
+            return
         votes = np.sort(np.fromiter(self._votes, np.float64))
         tol = np.maximum(MIN_TOLERANCE_CM, LOOP_TOLERANCE * votes)
         lo = np.searchsorted(votes, votes - tol, side="left")
@@ -124,8 +131,12 @@ class BeltMarks:
         span = max(float(votes[-1] - votes[0]), 2 * float(tol[i]))
         chance = len(votes) * 2 * float(tol[i]) / span
         if support[i] < max(MIN_VOTES, OVER_CHANCE * chance):
-            return None
-        return float(np.median(votes[lo[i] : hi[i]]))
+            return
+        agree = votes[lo[i] : hi[i]]
+        loop = float(np.median(agree))
+        spread = 1.4826 * float(np.median(np.abs(agree - loop)))
+        self.stats.loop_cm = loop
+        self.stats.match_cm = max(MIN_MATCH_CM, MATCH_SPREADS * spread)
 
 
 def _ratio(a: float, b: float) -> float:

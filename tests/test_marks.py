@@ -102,3 +102,14 @@ def test_the_filter_holds_back_a_marks_detections_and_its_track():
     update = TrackUpdate(detections=[event2], blob_tracks=[100])  # type: ignore[list-item]
     assert f.detections(update, [fruit]) == [event2]
     assert not f.finished(_summary(100, 18.3, (0.19, 0.32, 0.49)))
+
+
+def test_tracks_that_die_undecided_are_not_kept_for_ever():
+    belt = BeltMotion(50.0)
+    f = MarkFilter(BeltFrame("+x", 12.0, 640, 480), belt)
+    from daemon.vision.detect import Blob
+
+    speck = Blob(320.0, 240.0, 30.0, 30.0, 0.0, 700.0, False, colour=(90.0, 90.0, 90.0))
+    for tid in range(5000):  # specks: each a track of its own that never emits a detection
+        f.detections(TrackUpdate(blob_tracks=[tid]), [speck])
+    assert len(f._chroma) <= 256

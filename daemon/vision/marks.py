@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -54,6 +55,10 @@ MIN_VOTES = 5
 OVER_CHANCE = 8.0
 MEMORY = 600  # signatures kept: a few loops of a marked belt, hours of produce
 VOTES = 600
+# Tracks awaiting their verdict or their end: a view holds a handful; tracks that die young
+# (specks, flicker) are never decided, so the oldest are let go beyond this.
+PENDING = 256
+CHROMA_SAMPLES = 16
 
 
 @dataclass(frozen=True)
@@ -159,7 +164,10 @@ class MarkFilter:
         """The update's detections less those of marks."""
         for blob, tid in zip(blobs, update.blob_tracks, strict=True):
             if tid is not None and tid not in self._verdicts and not blob.clipped:
-                self._chroma.setdefault(tid, []).append(_chroma(blob.colour))
+                samples = self._chroma.setdefault(tid, [])
+                if len(samples) < CHROMA_SAMPLES:
+                    samples.append(_chroma(blob.colour))
+        _bound(self._chroma)
         fresh: dict[int, list[DetectionEvent]] = {}
         for ev in update.detections:
             tid = int(ev["track"])
@@ -170,7 +178,8 @@ class MarkFilter:
             self._verdicts[tid] = bool(chroma) and self.marks.is_mark(
                 self._signature(events, chroma)
             )
-        out = [ev for ev in update.detections if not self._verdicts[int(ev["track"])]]
+        out = [ev for ev in update.detections if not self._verdicts.get(int(ev["track"]))]
+        _bound(self._verdicts)
         self.marks.stats.marks += sum(1 for tid in fresh if self._verdicts[tid])
         return out
 
@@ -197,6 +206,11 @@ class MarkFilter:
             float(np.median(belt)), float(np.median(across)), float(np.median(radius)),
             float(np.median(elong)), (float(c[0]), float(c[1]), float(c[2])),
         )
+
+
+def _bound(pending: dict[int, Any]) -> None:
+    while len(pending) > PENDING:
+        del pending[next(iter(pending))]  # the oldest first
 
 
 def _chroma(colour: tuple[float, float, float]) -> tuple[float, float, float]:

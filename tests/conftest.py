@@ -4,7 +4,9 @@ simulated minute of the paper set-up is rendered once per test session."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -49,13 +51,38 @@ def sim_minute(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def replayed_minute(
-    sim_minute: Path, tmp_path_factory: pytest.TempPathFactory
-) -> tuple[Path, object]:
-    """The simulated minute replayed once: (events file, replay summary)."""
+def sim_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 s of the same belt, for tests that need a replay with a served model but not a
+    minute's worth of labels."""
+    folder = tmp_path_factory.mktemp("sim_short")
+    simulate(folder, SimOptions(minutes=20 / 60, seed=5, task=1))
+    return folder
+
+
+@dataclass(frozen=True)
+class ReplayedMinute:
+    """What one replay with learning leaves behind."""
+
+    events: Path  # events.jsonl
+    summary: Any  # the ReplaySummary
+    state: Path  # the learner's state dir: models/, checkpoint.pt
+    recording: Path  # rec.npz: what the learner was given, for `vegbot study`
+
+
+@pytest.fixture(scope="session")
+def learned_minute(sim_minute: Path, tmp_path_factory: pytest.TempPathFactory) -> ReplayedMinute:
+    """The simulated minute replayed once with learning. Several test files read this one replay
+    instead of each paying for its own; a test that changes `state` works on a copy."""
     from daemon.config import load_config
     from daemon.runtime.replay import run_replay
 
-    events = tmp_path_factory.mktemp("replayed") / "events.jsonl"
-    summary = run_replay(load_config(sim_minute / "scene.toml"), events, progress=False)
-    return events, summary
+    folder = tmp_path_factory.mktemp("replayed")
+    summary = run_replay(load_config(sim_minute / "scene.toml"), folder / "events.jsonl",
+                         progress=False, state_dir=folder / "state", record=folder / "rec.npz")
+    return ReplayedMinute(folder / "events.jsonl", summary, folder / "state", folder / "rec.npz")
+
+
+@pytest.fixture(scope="session")
+def replayed_minute(learned_minute: ReplayedMinute) -> tuple[Path, Any]:
+    """The simulated minute replayed once: (events file, replay summary)."""
+    return learned_minute.events, learned_minute.summary

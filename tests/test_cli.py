@@ -68,7 +68,8 @@ def test_check_config_good_and_bad(tmp_path, sim_minute):
 
 def test_replay_with_a_missing_video(tmp_path, sim_minute):
     scene = tmp_path / "scene.toml"
-    scene.write_text((sim_minute / "scene.toml").read_text())
+    # Learning off: what is under test is how the sources meet a cut file.
+    scene.write_text((sim_minute / "scene.toml").read_text() + "\n[learn]\nenabled = false\n")
     (tmp_path / "anterior.mp4").symlink_to(sim_minute / "anterior.mp4")
     one_line_error(
         vegbot("replay", "--config", str(scene), "--quiet"),
@@ -79,7 +80,8 @@ def test_replay_with_a_missing_video(tmp_path, sim_minute):
 
 def test_replay_of_a_truncated_video(tmp_path, sim_minute):
     scene = tmp_path / "scene.toml"
-    scene.write_text((sim_minute / "scene.toml").read_text())
+    # Learning off: what is under test is how the sources meet a cut file.
+    scene.write_text((sim_minute / "scene.toml").read_text() + "\n[learn]\nenabled = false\n")
     (tmp_path / "anterior.mp4").symlink_to(sim_minute / "anterior.mp4")
     data = (sim_minute / "posterior.mp4").read_bytes()
     # An MP4 keeps its index at the end: cut short, it cannot be opened at all.

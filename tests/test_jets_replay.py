@@ -40,10 +40,10 @@ def test_active_replay_writes_rejects_after_their_predictions(sim_minute: Path,
     assert any(line.startswith("Jets - rejects") for line in result.lines())
 
 
-def test_assist_with_the_contract_keys_alone_replays(sim_minute: Path, tmp_path: Path) -> None:
-    cfg = load_config(_scene(sim_minute, tmp_path, "assist"))
+def test_assist_with_the_contract_keys_alone_replays(sim_short: Path, tmp_path: Path) -> None:
+    cfg = load_config(_scene(sim_short, tmp_path, "assist"))
     ev = tmp_path / "events.jsonl"
     summary = run_replay(cfg, ev, progress=False)
     assert summary.labels > 0
-    # one simulated minute is too short for the gate to open: a model must first prove itself
+    # 20 simulated seconds are far too short for the gate to open: a model must first prove itself
     assert not [e for e in read_events(ev) if e["type"] == "reject"]

@@ -150,10 +150,10 @@ print("torch" in sys.modules)
 
 
 def test_replay_with_learning_never_imports_torch_in_the_main_process(
-    clip: Path, tmp_path: Path
+    sim_short: Path, tmp_path: Path
 ) -> None:
     out = subprocess.run(
-        [sys.executable, "-c", REPLAY_NO_TORCH, str(clip / "scene.toml"),
+        [sys.executable, "-c", REPLAY_NO_TORCH, str(sim_short / "scene.toml"),
          str(tmp_path / "e.jsonl"), str(tmp_path / "state")],
         cwd=REPO, capture_output=True, text=True, timeout=600,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from daemon.config import load_config
@@ -42,10 +43,10 @@ def test_models_only_get_newer_and_the_learner_learns(replayed_minute):
     assert s.accuracy >= 0.9 and s.accuracy > s.never_remove, vars(s)
 
 
-def test_resume_serves_the_last_model_from_the_first_object(sim_minute, tmp_path):
+def test_resume_serves_the_last_model_from_the_first_object(sim_minute, learned_minute, tmp_path):
     cfg = load_config(sim_minute / "scene.toml")
     state = tmp_path / "state"
-    first = run_replay(cfg, tmp_path / "a.jsonl", progress=False, state_dir=state)
+    shutil.copytree(learned_minute.state, state)
     current = json.loads((state / "models" / "current.json").read_text())
     assert (state / "checkpoint.pt").exists()
     second = run_replay(
@@ -53,7 +54,7 @@ def test_resume_serves_the_last_model_from_the_first_object(sim_minute, tmp_path
     )
     preds = [e for e in read_events(tmp_path / "b.jsonl") if e["type"] == "prediction"]
     assert preds[0]["model"] == current["version"]
-    assert second.learning.steps == 2 * first.learning.steps
+    assert second.learning.steps == 2 * learned_minute.summary.learning.steps
     assert json.loads((state / "models" / "current.json").read_text())["version"] > current[
         "version"
     ]

@@ -9,20 +9,15 @@ import numpy as np
 import pytest
 
 from daemon.cli import main
-from daemon.config import load_config
 from daemon.errors import ConfigError, DataError
 from daemon.events import read_events
 from daemon.learn.recording import LABEL, PREDICT, TICK, load_recording
 from daemon.learn.study import learn_config, run_study
-from daemon.runtime.replay import run_replay
 
 
 @pytest.fixture(scope="module")
-def recorded(sim_minute: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    out = tmp_path_factory.mktemp("recorded")
-    cfg = load_config(sim_minute / "scene.toml")
-    run_replay(cfg, out / "events.jsonl", progress=False, record=out / "rec.npz")
-    return out / "events.jsonl", out / "rec.npz"
+def recorded(learned_minute) -> tuple[Path, Path]:
+    return learned_minute.events, learned_minute.recording
 
 
 def _predictions(events: list[dict]) -> list[tuple]:

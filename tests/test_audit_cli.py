@@ -12,6 +12,7 @@ import pytest
 
 from daemon.cli import main
 from daemon.cli.audit import AuditUsageError, parse_time
+from daemon.runtime import audit
 from daemon.runtime import auditquery as q
 from daemon.runtime.audit import AuditLog, AuditRow
 
@@ -27,6 +28,7 @@ def _row(track: int, at: float, removed: bool, pred: float | None, model: str | 
 
 # hour 0: 3 objects, 1 removed, 2 predicted by model 1 (one "remove", right); hour 1: nothing;
 # hour 2: 2 objects by model 2, both removed, one predicted remove (and the jet fired at it).
+# Track 2 would have fired and was left to the worker (audited).
 ROWS = [
     _row(1, H + 10, False, None, None),
     _row(2, H + 20, True, 0.8, "1"),
@@ -44,7 +46,9 @@ def db(tmp_path: Path):  # type: ignore[no-untyped-def]
     log.close()
     rw = sqlite3.connect(tmp_path / "audit.db")
     with rw:
-        rw.execute("UPDATE objects SET fired = 1 WHERE track = 4")
+        rw.execute("UPDATE objects SET fired = 1, jet_lane = 0, planned_on_s = 7.5, "
+                   "actual_on_s = 7.501 WHERE track = 4")
+        rw.execute("UPDATE objects SET fired = 0, audited = 1 WHERE track = 2")
     rw.close()
     writer = AuditLog(tmp_path / "audit.db", config="still running")  # holds the db open
     yield tmp_path / "audit.db"
@@ -66,7 +70,8 @@ def test_hourly_counts(db: Path, capsys: pytest.CaptureFixture[str]) -> None:
                      "--until", _iso(H + 3 * 3600))
     assert rc == 0
     lines = [line.split() for line in out.splitlines()[1:]]
-    assert [line[1:] for line in lines] == [["3", "1", "2", "1", "0"], ["2", "2", "2", "1", "1"]]
+    assert [line[1:] for line in lines] == [["3", "1", "2", "1", "0", "1", "0"],
+                                            ["2", "2", "2", "1", "1", "0", "0"]]
     assert lines[0][0] == _iso(H) and lines[1][0] == _iso(H + 7200)
 
 
@@ -92,6 +97,29 @@ def test_export_a_time_range(db: Path, tmp_path: Path, capsys: pytest.CaptureFix
     assert rc == 0 and [r["track"] for r in got] == ["2", "3"] and err.strip() == "2 rows"
     assert list(got[0]) == list(q.EXPORT_COLUMNS)
     assert got[0]["removed"] == "1" and got[0]["model_version"] == "1"
+    assert got[0]["audited"] == "1" and got[0]["fired"] == "0" and got[0]["jet_lane"] == ""
+
+
+def test_a_version_1_log_is_read_as_it_is(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """A log written before the jet columns existed exports them empty and is never migrated
+    by a reader (which opens it read-only)."""
+    path = tmp_path / "v1.db"
+    con = sqlite3.connect(path)
+    con.executescript(audit.SCHEMA + "PRAGMA user_version = 1;")
+    con.execute("INSERT INTO runs (id, started) VALUES (1, ?)", (H,))
+    con.execute("INSERT INTO objects (run, track, label_t, label_frame, removed, moved, "
+                "labelled_at, fired) VALUES (1, 7, 3.0, 90, 1, 0, ?, 1)", (H + 5,))
+    con.commit()
+    con.close()
+    out = tmp_path / "v1.csv"
+    rc, _, _ = run(capsys, "audit", "--db", str(path), "export", "--out", str(out))
+    (got,) = list(csv.DictReader(out.open()))
+    assert rc == 0 and got["track"] == "7" and got["fired"] == "1"
+    assert [got[c] for c in ("audited", "jet_miss", "jet_lane", "planned_on_s")] == [""] * 4
+    rc, text, _ = run(capsys, "audit", "--db", str(path), "hourly", "--since", _iso(H))
+    assert rc == 0 and text.splitlines()[1].split()[1:] == ["1", "1", "0", "0", "1", "0", "0"]
+    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 1
 
 
 def test_time_ranges_use_the_index(db: Path) -> None:

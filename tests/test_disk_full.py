@@ -111,6 +111,33 @@ def test_audit_log_waits_out_a_full_disk_and_loses_no_committed_row(
     assert temporaries(small_disk) == []
 
 
+def test_audit_rows_beyond_what_memory_holds_are_counted_and_logged_once(
+    small_disk: Path, caplog: pytest.LogCaptureFixture,
+) -> None:
+    db = small_disk / "audit.db"
+    AuditLog(db).close()
+    filler = fill(small_disk)
+    audit = AuditLog(db)
+    audit.BATCH_S, audit.MAX_WAITING = 0.05, 100
+    with caplog.at_level(logging.ERROR, logger="vegbot.audit"):
+        for i in range(400):
+            audit.record(row(i))
+            if i % 50 == 0:
+                time.sleep(0.1)  # several batches, each failing on the full disk
+        deadline = time.monotonic() + 5
+        while audit.dropped < 300 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    assert audit.dropped == 300 and audit.error is None
+    lost = [r for r in caplog.records if "being lost" in r.getMessage()]
+    assert len(lost) == 1  # logged when it starts, not per batch
+    filler.unlink()
+    with caplog.at_level(logging.ERROR, logger="vegbot.audit"):
+        audit.close()
+    assert any("300 audit rows lost" in r.getMessage() for r in caplog.records)
+    tracks = [t for (t,) in sqlite3.connect(db).execute("SELECT track FROM objects ORDER BY id")]
+    assert tracks == list(range(300, 400))  # the newest rows are the ones kept
+
+
 def test_audit_log_starts_on_a_full_disk(small_disk: Path) -> None:
     db = small_disk / "audit.db"
     AuditLog(db).close()

@@ -63,7 +63,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     w = what.add_parser("last", help="the last N objects, newest first")
     w.add_argument("-n", type=int, default=20)
     for name, text, since in (
-        ("hourly", "objects, removed, predicted, predicted remove, fired, per hour", "24h"),
+        ("hourly", "objects, removed, predicted, predicted remove, fired, audited, jet misses, "
+         "per hour", "24h"),
         ("models", "the model versions that served, with their agreement with the workers",
          "7d"),
         ("export", "every row of a time range as CSV", None),
@@ -116,10 +117,10 @@ def _last(con: q.sqlite3.Connection, n: int) -> int:
 def _hourly(con: q.sqlite3.Connection, since: float | None, until: float | None,
             threshold: float) -> int:
     print(f"{'hour':25} {'objects':>8} {'removed':>8} {'predicted':>9} {'pred_rm':>8} "
-          f"{'fired':>6}")
+          f"{'fired':>6} {'audited':>7} {'jet_miss':>8}")
     for h in q.hourly(con, since, until, threshold):
         print(f"{_when(h.start):25} {h.objects:>8} {h.removed:>8} {h.predicted:>9} "
-              f"{h.predicted_remove:>8} {h.fired:>6}")
+              f"{h.predicted_remove:>8} {h.fired:>6} {h.audited:>7} {h.jet_misses:>8}")
     return 0
 
 

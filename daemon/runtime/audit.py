@@ -113,6 +113,7 @@ class AuditLog:
         self._q: queue.Queue[AuditRow | None] = queue.Queue()
         self._config = config
         self._full = OnceLog(log, "audit_disk_full")
+        self._losing = OnceLog(log, "audit_rows_lost")
         self.run: int | None = None
         self._db: sqlite3.Connection | None = None
         try:
@@ -192,8 +193,13 @@ class AuditLog:
                 lost = len(pending) - self.MAX_WAITING
                 del pending[:lost]
                 self.dropped += lost
+                self._losing.bad(f"{self.path}: disk still full, {self.MAX_WAITING} rows "
+                                 "waiting: the oldest waiting audit rows are being lost")
         if pending:
             log.error("%s: %d audit rows could not be written", self.path, len(pending))
+        if self.dropped:
+            log.error("%s: %d audit rows lost in all while the disk was full", self.path,
+                      self.dropped, extra={"STORAGE_EVENT": "audit_rows_lost"})
 
     def _gather(self, pending: list[AuditRow]) -> bool:
         """Block for one row, then take whatever else arrives within BATCH_S. True at close."""
@@ -229,6 +235,7 @@ class AuditLog:
         self.written += len(rows)
         self.error = None
         self._full.good(f"{self.path}: audit rows written again")
+        self._losing.good(f"{self.path}: no more audit rows lost ({self.dropped} lost so far)")
         return True
 
     def _retain(self) -> None:

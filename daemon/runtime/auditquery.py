@@ -19,7 +19,7 @@ from daemon.errors import EX_NOINPUT, VegbotError
 EXPORT_COLUMNS = (
     "id", "run", "track", "posterior_track", "first_t", "last_t", "mark_cm", "across_cm",
     "radius_cm", "label_t", "label_frame", "removed", "moved", "labelled_at", "prediction",
-    "model_version", "fired",
+    "model_version", "fired", "audited", "jet_miss", "jet_lane", "planned_on_s", "actual_on_s",
 )
 
 
@@ -35,6 +35,8 @@ class Hour:
     predicted: int  # had a prediction from a model
     predicted_remove: int  # ... with p_remove at or above the threshold
     fired: int  # a jet fired at it later
+    audited: int  # would have fired, left to the worker on purpose
+    jet_misses: int  # fired at, yet seen by the posterior camera
 
 
 @dataclass(frozen=True)
@@ -58,9 +60,16 @@ def open_readonly(path: Path) -> sqlite3.Connection:
     return con
 
 
+def _select(con: sqlite3.Connection, names: tuple[str, ...]) -> str:
+    """The select list for `names`, NULL for a column this file's schema lacks: the reader opens
+    read-only, so a version-1 log (no jet columns) is read as it is, never migrated."""
+    have = {row[1] for row in con.execute("PRAGMA table_info(objects)")}
+    return ", ".join(n if n in have else f"NULL AS {n}" for n in names)
+
+
 def last(con: sqlite3.Connection, n: int) -> list[sqlite3.Row]:
     """The n most recently recorded objects, newest first."""
-    cols = ", ".join(EXPORT_COLUMNS)
+    cols = _select(con, EXPORT_COLUMNS)
     return con.execute(f"SELECT {cols} FROM objects ORDER BY id DESC LIMIT ?", (n,)).fetchall()
 
 
@@ -81,11 +90,16 @@ def hourly(
     where, args = _range(since, until)
     sql = (
         "SELECT CAST(labelled_at / 3600 AS INTEGER) * 3600 AS hour, count(*), sum(removed), "
-        "count(prediction), sum(prediction >= ?), sum(coalesce(fired, 0)) "
-        f"FROM objects{where} GROUP BY hour ORDER BY hour"
+        "count(prediction), sum(prediction >= ?), sum(coalesce(fired, 0)), "
+        "sum(coalesce(audited, 0)), sum(coalesce(jet_miss, 0)) "
+        f"FROM (SELECT {_select(con, _HOURLY_COLUMNS)} FROM objects{where}) "
+        "GROUP BY hour ORDER BY hour"
     )
-    return [Hour(float(h), n, r or 0, p, pr or 0, f or 0)
-            for h, n, r, p, pr, f in con.execute(sql, [threshold, *args])]
+    return [Hour(float(h), n, r or 0, p, pr or 0, f or 0, a or 0, m or 0)
+            for h, n, r, p, pr, f, a, m in con.execute(sql, [threshold, *args])]
+
+
+_HOURLY_COLUMNS = ("labelled_at", "removed", "prediction", "fired", "audited", "jet_miss")
 
 
 def models(
@@ -105,7 +119,7 @@ def models(
 
 def rows(con: sqlite3.Connection, since: float | None, until: float | None) -> Iterator[Any]:
     where, args = _range(since, until)
-    sql = f"SELECT {', '.join(EXPORT_COLUMNS)} FROM objects{where} ORDER BY labelled_at, id"
+    sql = f"SELECT {_select(con, EXPORT_COLUMNS)} FROM objects{where} ORDER BY labelled_at, id"
     cur = con.execute(sql, args)
     cur.row_factory = None  # plain tuples: the export streams millions of them
     yield from cur

@@ -257,6 +257,8 @@ class LiveDaemon:
         gone = outages_text(self.captures)
         if gone:
             line += f"; {gone}"
+        if self.audit.dropped:
+            line += f"; {self.audit.dropped} audit rows lost to a full disk"
         if self.jets is not None and self.jets.cfg.jets.mode != "observe":
             line += "; " + self.processor.pipe.jets.status()
         return line

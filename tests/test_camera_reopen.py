@@ -167,6 +167,33 @@ def test_lost_camera_is_reopened_with_one_clock_and_counted_frames(caplog) -> No
     assert events == [("gone", "posterior"), ("back", "posterior")]
 
 
+def test_a_camera_that_flaps_before_its_first_frame_is_one_outage(caplog) -> None:
+    """Opens, fails before delivering, opens again...: one outage, its clock from the first
+    loss, one "gone" and one "back" line."""
+    available = threading.Event()
+    opens = 0
+
+    def opener(path: str, fps: float) -> FrameSource:
+        nonlocal opens
+        opens += 1
+        available.set()
+        # The first open delivers 5 frames; the next three fail at once; then it delivers.
+        return Scripted(path, fps, 0 if 2 <= opens <= 4 else 5, available)
+
+    cam = ReopeningCamera("/dev/video-test", 100.0, camera="anterior", roots=(), opener=opener,
+                          backoff_min_s=0.05, backoff_max_s=0.05)
+    caplog.set_level(logging.INFO, logger="vegbot.camera")
+    it = iter(cam)
+    for _ in range(6):  # five frames, then the first one after the flapping
+        next(it)
+    cam.close()
+    assert opens == 5 and cam.outages == 1 and cam.gone is None
+    events = [r for r in caplog.records if hasattr(r, "CAMERA_EVENT")]
+    assert [r.CAMERA_EVENT for r in events] == ["gone", "back"]
+    # From the first loss over four backoff waits of 0.05 s, not from the last failed reopen.
+    assert events[1].OUTAGE_S >= 0.19
+
+
 def test_stop_interrupts_a_camera_waiting_to_be_reopened() -> None:
     available = threading.Event()
     available.set()

@@ -138,6 +138,13 @@ class ReopeningCamera(FrameSource):
         if inner is not None:
             self.stats.corrupt += inner.stats.corrupt
             inner.close()
+        if self.gone is not None:
+            # Reopened, then lost again before a single frame (a flapping hub, a camera that
+            # enumerates and resets): the same outage, still counted from when it began.
+            self.gone = Outage(self.gone.since, reason)
+            log.debug("%s camera reopened but lost before its first frame: %s", self.camera,
+                      reason)
+            return
         self.outages += 1
         self.gone = Outage(time.monotonic(), reason)
         log.warning(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any, Literal, TypedDict
@@ -117,8 +118,15 @@ def judge_stream(
 
 
 class EventWriter:
+    """Events as JSON lines. Thread-safe, and a write after close is dropped and counted rather
+    than raised: live, a processing thread that overran its stop budget may still be writing
+    when the file is closed under it."""
+
     def __init__(self, path: str | Path | None) -> None:
         self._fh: IO[str] | None = None
+        self._lock = threading.Lock()
+        self.after_close = 0  # events that arrived once the file was closed
+        self._closed = False
         if path is not None:
             try:
                 self._fh = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
@@ -126,17 +134,22 @@ class EventWriter:
                 raise VegbotError(f"{path}: cannot write events: {e.strerror}") from None
 
     def write(self, event: Mapping[str, object]) -> None:
-        if self._fh is not None:
-            self._fh.write(json.dumps(event, separators=(",", ":")) + "\n")
+        with self._lock:
+            if self._fh is not None:
+                self._fh.write(json.dumps(event, separators=(",", ":")) + "\n")
+            elif self._closed:
+                self.after_close += 1
 
     def write_all(self, events: Iterable[Mapping[str, object]]) -> None:
         for e in events:
             self.write(e)
 
     def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        with self._lock:
+            self._closed = True
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
 
 
 def read_events(path: str | Path) -> list[dict[str, Any]]:

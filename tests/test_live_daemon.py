@@ -251,3 +251,31 @@ def test_unplugged_camera_stops_cleanly_after_flushing(clip: Path, tmp_path: Pat
         e["track"] for e in labels
     ]
     assert not any(t.is_alive() for t in threading.enumerate() if t.name.startswith("capture:"))
+
+
+def test_a_start_that_fails_after_the_learner_started_stops_the_learner(
+    sim_short: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Anything that fails between the learner's start and the processing thread's (here the
+    jets' outputs) must not leave the learner process running: the autouse leak check fails
+    the test on a child left behind."""
+    from daemon.runtime import live
+
+    def no_module(cfg: object) -> None:
+        raise SourceError("io: the I/O module is not there")
+
+    monkeypatch.setattr(live, "open_jet_outputs", no_module)
+    with pytest.raises(SourceError, match="I/O module"):
+        live.run_live(load_config(sim_short / "scene.toml"), tmp_path / "state")
+
+
+def test_events_written_after_close_are_counted_not_raised(tmp_path: Path) -> None:
+    writer = EventWriter(tmp_path / "e.jsonl")
+    writer.write({"type": "detection", "frame": 1})
+    writer.close()
+    late = threading.Thread(target=writer.write_all, args=([{"type": "label"}] * 3,))
+    late.start()
+    late.join()
+    writer.close()  # twice is fine
+    assert writer.after_close == 3
+    assert (tmp_path / "e.jsonl").read_text() == '{"type":"detection","frame":1}\n'

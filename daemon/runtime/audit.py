@@ -107,7 +107,8 @@ class AuditLog:
         self.path = path
         self.written = 0
         self.deleted = 0  # rows removed by retention
-        self.dropped = 0  # rows lost because the disk stayed full too long
+        self.dropped = 0  # rows lost: the disk stayed full too long, or recorded after close
+        self._closing = False
         self.error: str | None = None  # set by the writer thread; the daemon stops on it
         self.retention = retention or AuditConfig()
         self._q: queue.Queue[AuditRow | None] = queue.Queue()
@@ -171,10 +172,14 @@ class AuditLog:
         self.run = cur.lastrowid
 
     def record(self, row: AuditRow) -> None:
+        if self._closing:  # a processing thread that overran its stop budget
+            self.dropped += 1
+            return
         self._q.put(row)
 
     def close(self) -> None:
         """Write everything queued, then close. Safe to call twice."""
+        self._closing = True
         if self._thread.is_alive():
             self._q.put(None)
             self._thread.join()

@@ -302,6 +302,7 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     sources = _open_sources(cfg)
     audit = events = notifier = None
     daemon: LiveDaemon | None = None
+    pipe: Pipeline | None = None
     outputs = None
     try:
         audit = AuditLog(state_dir / "audit.db", config=str(cfg.path), retention=cfg.audit)
@@ -327,7 +328,24 @@ def run_live(cfg: Config, state_dir: Path, events_path: str | None = None) -> in
     finally:
         if outputs is not None:
             outputs.close()  # all off, whatever else failed
-        _close(sources, audit, events, notifier, daemon is not None and daemon.started)
+        started = daemon is not None and daemon.started
+        if pipe is not None and not started:
+            # Interrupted between the learner's start and the processing thread's (a bad
+            # [io], a signal): the thread that would have flushed it never ran.
+            _stop_learning(pipe)
+        _close(sources, audit, events, notifier, started)
+        if events is not None and events.after_close:
+            log.error("%d events came after the events file was closed and are lost",
+                      events.after_close)
+
+
+def _stop_learning(pipe: Pipeline) -> None:
+    if pipe.learning is None:
+        return
+    try:
+        pipe.learning.close()
+    except Exception:
+        log.exception("stopping the learner that never got a frame failed")
 
 
 def _open_sources(cfg: Config) -> dict[str, FrameSource]:

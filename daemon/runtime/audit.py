@@ -107,12 +107,14 @@ class AuditLog:
         self.path = path
         self.written = 0
         self.deleted = 0  # rows removed by retention
-        self.dropped = 0  # rows lost because the disk stayed full too long
+        self.dropped = 0  # rows lost: the disk stayed full too long, or recorded after close
+        self._closing = False
         self.error: str | None = None  # set by the writer thread; the daemon stops on it
         self.retention = retention or AuditConfig()
         self._q: queue.Queue[AuditRow | None] = queue.Queue()
         self._config = config
         self._full = OnceLog(log, "audit_disk_full")
+        self._losing = OnceLog(log, "audit_rows_lost")
         self.run: int | None = None
         self._db: sqlite3.Connection | None = None
         try:
@@ -170,10 +172,14 @@ class AuditLog:
         self.run = cur.lastrowid
 
     def record(self, row: AuditRow) -> None:
+        if self._closing:  # a processing thread that overran its stop budget
+            self.dropped += 1
+            return
         self._q.put(row)
 
     def close(self) -> None:
         """Write everything queued, then close. Safe to call twice."""
+        self._closing = True
         if self._thread.is_alive():
             self._q.put(None)
             self._thread.join()
@@ -192,8 +198,13 @@ class AuditLog:
                 lost = len(pending) - self.MAX_WAITING
                 del pending[:lost]
                 self.dropped += lost
+                self._losing.bad(f"{self.path}: disk still full, {self.MAX_WAITING} rows "
+                                 "waiting: the oldest waiting audit rows are being lost")
         if pending:
             log.error("%s: %d audit rows could not be written", self.path, len(pending))
+        if self.dropped:
+            log.error("%s: %d audit rows lost in all while the disk was full", self.path,
+                      self.dropped, extra={"STORAGE_EVENT": "audit_rows_lost"})
 
     def _gather(self, pending: list[AuditRow]) -> bool:
         """Block for one row, then take whatever else arrives within BATCH_S. True at close."""
@@ -229,6 +240,7 @@ class AuditLog:
         self.written += len(rows)
         self.error = None
         self._full.good(f"{self.path}: audit rows written again")
+        self._losing.good(f"{self.path}: no more audit rows lost ({self.dropped} lost so far)")
         return True
 
     def _retain(self) -> None:

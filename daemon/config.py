@@ -189,8 +189,10 @@ class JetsConfig:
     agreement_bar: float = 0.93
     precision_bar: float = 0.80
     recall_bar: float = 0.70
-    change_window: int = 50  # recent judged would-keep objects that can prove a task change
-    hysteresis: float = 0.05  # closes once a bound is this far below its bar
+    # Evidence (nats, Page's CUSUM over judged would-keep objects while open) that recall has
+    # fallen below its bar: a task change shows there first (daemon/jets/gate.py).
+    change_evidence: float = 3.0
+    hysteresis: float = 0.10  # closes once a bound is this far below its bar
     stale_model_s: float = 300.0  # no new model for this long (run seconds) closes the gate
 
 
@@ -519,7 +521,8 @@ def _jets(t: Table, cfg: Config) -> JetsConfig:
         agreement_bar=t.getfloat("agreement_bar", d.agreement_bar, above=0.0, maxval=1.0),
         precision_bar=t.getfloat("precision_bar", d.precision_bar, minval=0.0, maxval=1.0),
         recall_bar=t.getfloat("recall_bar", d.recall_bar, minval=0.0, maxval=1.0),
-        change_window=t.getint("change_window", d.change_window, minval=10, maxval=100_000),
+        change_evidence=t.getfloat("change_evidence", d.change_evidence, minval=0.5,
+                                   maxval=100.0),
         hysteresis=t.getfloat("hysteresis", d.hysteresis, minval=0.0, maxval=0.5),
         stale_model_s=t.getfloat("stale_model_s", d.stale_model_s, above=0.0),
     )

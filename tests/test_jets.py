@@ -176,6 +176,37 @@ def test_gate_opens_on_a_good_model_and_never_on_a_coin() -> None:
     assert not bad.open and bad.opened == 0
 
 
+def test_gate_closes_soon_after_a_task_change() -> None:
+    """The worker switches to another kind: the targets the model keeps and the worker now
+    takes close the gate through the change detector, long before the 200-object window
+    forgets the old task; the same model before the change is left alone."""
+    closes = []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        gate = TrustGate(JetsConfig())
+        _open_gate(gate, rng)
+        assert gate.open
+        for i in range(600):  # a good model, a worker erring 1 %: the gate stays open
+            remove = rng.random() < 1 / 7
+            gate.decided(remove)
+            if not remove:  # while open, would-remove objects are jetted
+                gate.judge(remove, rng.random() < 0.005)
+            gate.update(600.0 + i, None)
+        assert gate.open and gate.closed == 0, seed
+        judged = 0
+        while gate.open:
+            remove = rng.random() < 1 / 7  # the old kind, now a non-target: jetted
+            gate.decided(remove)
+            if not remove:
+                judged += 1
+                gate.judge(False, rng.random() < (1 / 7) / (6 / 7))  # the new kind, picked
+            gate.update(2000.0 + judged, None)
+            assert judged < 200, seed
+        assert gate.why == "recent recall below the bar"
+        closes.append(judged)
+    assert sorted(closes)[8] <= 50, closes  # the 90th percentile of 10
+
+
 def test_stale_model_closes_the_gate(caplog: pytest.LogCaptureFixture) -> None:
     cfg = _cfg(stale_model_s=60.0)
     stage = JetStage(cfg, Clocks(FPS, BeltMotion(50.0)))

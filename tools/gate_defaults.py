@@ -15,6 +15,7 @@ import argparse
 import logging
 import random
 import statistics
+from collections import Counter
 from dataclasses import replace
 
 from daemon.config import JetsConfig
@@ -24,7 +25,8 @@ SHARE = 1 / 7
 
 
 def run(cfg: JetsConfig, rng: random.Random, e: float, recall: float, fpr: float,
-        objects: int, change_at: int | None) -> tuple[int | None, int | None, int]:
+        objects: int, change_at: int | None,
+        why: Counter[str] | None = None) -> tuple[int | None, int | None, int]:
     """(objects until the gate opened, judged objects from the task change until it closed,
     times it closed before the change: a good model's gate flapping)."""
     gate = TrustGate(cfg)
@@ -48,6 +50,8 @@ def run(cfg: JetsConfig, rng: random.Random, e: float, recall: float, fpr: float
                 judged_since_change += 1
         was = gate.open
         gate.update(float(i), None)
+        if why is not None and was and not gate.open and not changed:
+            why[gate.why or "?"] += 1
         if gate.open and opened_at is None:
             opened_at = i + 1
         if changed and was and not gate.open:
@@ -61,18 +65,21 @@ def main() -> None:
     ap.add_argument("--keep-window", type=int, default=JetsConfig.keep_window)
     ap.add_argument("--remove-window", type=int, default=JetsConfig.remove_window)
     ap.add_argument("--hysteresis", type=float, default=JetsConfig.hysteresis)
+    ap.add_argument("--change-evidence", type=float, default=JetsConfig.change_evidence)
     a = ap.parse_args()
     logging.disable(logging.WARNING)
     cfg = replace(JetsConfig(), keep_window=a.keep_window, remove_window=a.remove_window,
-                  hysteresis=a.hysteresis)
+                  hysteresis=a.hysteresis, change_evidence=a.change_evidence)
     print(f"bars: agreement {cfg.agreement_bar}, precision {cfg.precision_bar}, recall "
           f"{cfg.recall_bar}, hysteresis {cfg.hysteresis}; windows keep {cfg.keep_window}, "
-          f"remove {cfg.remove_window}; {a.runs} runs each")
+          f"remove {cfg.remove_window}; change evidence {cfg.change_evidence} nats; "
+          f"{a.runs} runs each")
     rng = random.Random(1)
     for e in (0.01, 0.02, 0.03):
         opens, closes, flaps = [], [], 0
+        why: Counter[str] = Counter()
         for _ in range(a.runs):
-            o, c, f = run(cfg, rng, e, 1.0, 0.0, 3000, 1500)
+            o, c, f = run(cfg, rng, e, 1.0, 0.0, 3000, 1500, why)
             opens.append(o)
             closes.append(c)
             flaps += f
@@ -82,7 +89,8 @@ def main() -> None:
               f"{len(got)}/{a.runs} runs, objects to open p50 {_q(got, .5)} p90 {_q(got, .9)}; "
               f"after a task change closed in {len(shut)}/{a.runs}, judged objects to close "
               f"p50 {_q(shut, .5)} p90 {_q(shut, .9)} max {max(shut, default=None)}; "
-              f"{flaps} closes before the change")
+              f"{flaps} closes before the change"
+              + (f" ({', '.join(f'{n} {w}' for w, n in why.most_common())})" if why else ""))
     for name, recall, fpr in (("recall 90 %, 1 % false removes", 0.90, 0.01),
                               ("recall 80 %, 2 % false removes", 0.80, 0.02),
                               ("bruise-like: recall 50 %, 7 % false removes", 0.50, 0.07)):

@@ -20,12 +20,24 @@ rise with precision and fall with omission). Before the jets fire every object i
 strata are just a partition of the same objects.
 
 The gate opens when all three bounds reach their bars and the model is fresh; it closes when any
-falls `hysteresis` below its bar, when the last `change_window` judged would-keep objects prove
-(the Wilson *lower* bound on their omission rate, with precision taken as 1) that recall is now
-below its bar — a task change shows there first, as targets the model keeps and the worker
-takes, long before the long windows forget the old task — or when the model goes stale (no
-new model for `stale_model_s`, or the learner process is dead). Every open and close is one log
-line with the bounds.
+falls `hysteresis` below its bar, when the judged would-keep objects since it opened hold
+`change_evidence` nats of evidence that recall has fallen below its bar, or when the model goes
+stale (no new model for `stale_model_s`, or the learner process is dead). Every open and close
+is one log line with the bounds.
+
+The change detector. A task change shows first in the would-keep stratum, as targets the model
+keeps and the worker takes; the long windows forget the old task only after hundreds of objects,
+and a window short enough to forget fast holds too few such picks to prove anything. Page's
+CUSUM (the optimal detector of a change in a Bernoulli rate, Lorden 1971) uses every judged
+would-keep object once: with share s of would-remove decisions and precision taken as 1,
+recall sits exactly at its bar when the omission rate is
+
+    p_bar = s * (1 / recall_bar - 1) / (1 - s)
+
+and the detector weighs "omission p_bar / 2" (recall comfortably above the bar) against
+"omission 2 p_bar" (well below it): a pick adds ln 4, a kept object ln((1 - 2 p_bar) /
+(1 - p_bar / 2)), the sum never goes below zero, and it starts at zero each time the gate opens.
+Both hypotheses are set by the bar alone, not by any one belt.
 docs/jets.md gives the calculation behind the default bars and windows.
 """
 
@@ -76,10 +88,11 @@ class TrustGate:
         self.opened = 0  # times it opened
         self.closed = 0
         self.stale: str | None = None  # why the model is stale, None when fresh
+        self.why: str | None = None  # why it last closed
         self._remove: deque[bool] = deque(maxlen=cfg.remove_window)  # worker removed it?
         self._keep: deque[bool] = deque(maxlen=cfg.keep_window)
         self._decided: deque[bool] = deque(maxlen=cfg.remove_window + cfg.keep_window)
-        self._recent_keep: deque[bool] = deque(maxlen=cfg.change_window)
+        self.evidence = 0.0  # nats that recall fell below its bar, since the gate opened
         self.judged = 0
 
     def decided(self, would_remove: bool) -> None:
@@ -89,12 +102,25 @@ class TrustGate:
     def judge(self, would_remove: bool, worker_removed: bool) -> None:
         """An object whose outcome the worker decided (never one the jets removed)."""
         (self._remove if would_remove else self._keep).append(worker_removed)
-        if not would_remove:
-            self._recent_keep.append(worker_removed)
+        if not would_remove and self.open:
+            self.evidence = max(0.0, self.evidence + self._weight(worker_removed))
         self.judged += 1
 
+    def _share(self) -> float:
+        return sum(self._decided) / len(self._decided) if self._decided else 0.0
+
+    def _weight(self, worker_removed: bool) -> float:
+        """One judged would-keep object's log-likelihood ratio: recall below the bar (omission
+        2 p_bar) against above it (p_bar / 2); see the module's docstring."""
+        share = min(max(self._share(), 1e-3), 0.5)
+        p_bar = share * (1 / max(self.cfg.recall_bar, 1e-3) - 1) / (1 - share)
+        p0, p1 = min(p_bar / 2, 0.24), min(2 * p_bar, 0.96)
+        if p1 <= p0:
+            return 0.0
+        return math.log(p1 / p0) if worker_removed else math.log((1 - p1) / (1 - p0))
+
     def bounds(self) -> Bounds:
-        share = sum(self._decided) / len(self._decided) if self._decided else 0.0
+        share = self._share()
         precision = wilson(sum(self._remove), len(self._remove))[0]
         omission = wilson(sum(self._keep), len(self._keep))[1]
         agreement = share * precision + (1 - share) * (1 - omission)
@@ -103,13 +129,8 @@ class TrustGate:
         return Bounds(agreement, precision, recall, share, len(self._remove), len(self._keep))
 
     def recall_proven_low(self) -> bool:
-        """The recent would-keep objects show, at 97.5 %, recall below its bar."""
-        if len(self._recent_keep) < self._recent_keep.maxlen:  # type: ignore[operator]
-            return False
-        share = sum(self._decided) / len(self._decided) if self._decided else 0.0
-        omission = wilson(sum(self._recent_keep), len(self._recent_keep))[0]
-        best = share / (share + (1 - share) * omission) if share > 0 else 0.0
-        return best < self.cfg.recall_bar
+        """The judged would-keep objects since the gate opened prove recall below its bar."""
+        return self.evidence >= self.cfg.change_evidence
 
     def update(self, t: float, stale: str | None) -> bool | None:
         """Re-evaluate at run time t; stale: why the model cannot be trusted now (None: fresh).
@@ -124,6 +145,7 @@ class TrustGate:
             if stale is None and all(h >= bar for h, bar in zip(have, bars, strict=True)):
                 self.open = True
                 self.opened += 1
+                self.evidence = 0.0
                 log.warning("trust gate OPEN at t=%.1f s: %s", t, b.describe(),
                             extra={"JETS_GATE": "open", "GATE_AGREEMENT": round(b.agreement, 4),
                                "GATE_PRECISION": round(b.precision, 4),
@@ -138,6 +160,7 @@ class TrustGate:
             self.open = False
             self.closed += 1
             why = stale if stale is not None else ", ".join(low) + " below the bar"
+            self.why = why
             log.warning("trust gate CLOSED at t=%.1f s (%s): %s", t, why, b.describe(),
                         extra={"JETS_GATE": "closed", "GATE_AGREEMENT": round(b.agreement, 4),
                                "GATE_PRECISION": round(b.precision, 4),

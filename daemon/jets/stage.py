@@ -72,6 +72,9 @@ class JetStage:
     fire: Any = None  # Callable[[Commit], None]: live, to the outputs
     stats: JetStats = field(default_factory=JetStats)
     outcomes: dict[int, JetOutcome] = field(default_factory=dict)  # labelled, for the audit row
+    # Told of every decision with the track it is for (None: its track never reached the
+    # stage): the twin's truth links decisions to the objects on its belt.
+    on_decision: Any = None  # Callable[[Decision, TrackSummary | None], None]
 
     def __post_init__(self) -> None:
         j = self.cfg.jets
@@ -120,6 +123,8 @@ class JetStage:
         _bound(self._decisions)
         _bound(self._tracks)
         tr = self._tracks.pop(d.track, None)
+        if self.on_decision is not None:
+            self.on_decision(d, tr)
         if d.audited:
             self.stats.audited += 1
         if d.fire and tr is not None:

@@ -92,12 +92,11 @@ class TwinWorld:
         return o.mark_cm + self.half_view_cm + o.radius_cm
 
 
-def judge(world: TwinWorld, edges: list[tuple[float, int, bool]], base: float,
-          distance_cm: float, lanes: tuple[JetLane, ...], coils: tuple[int, ...],
-          valve_s: float) -> tuple[list[Hit], set[int]]:
-    """Pulses from the module's edge log (monotonic times; base = the twin's t = 0) against the
-    objects' jet-line crossings. Returns the hits and the objects hit."""
-    pulses: list[tuple[int, float, float]] = []  # (lane, on, off), twin seconds
+def pulses_from_edges(edges: list[tuple[float, int, bool]], base: float,
+                      coils: tuple[int, ...]) -> list[tuple[int, float, float]]:
+    """The module's coil edges (monotonic times) as pulses (lane, on, off), in seconds from
+    base; lane i is the io lane whose coil is coils[i]."""
+    pulses: list[tuple[int, float, float]] = []
     open_at: dict[int, float] = {}
     lane_of = {c: i for i, c in enumerate(coils)}
     for t, coil, value in edges:
@@ -108,6 +107,15 @@ def judge(world: TwinWorld, edges: list[tuple[float, int, bool]], base: float,
             open_at.setdefault(lane, t - base)
         elif lane in open_at:
             pulses.append((lane, open_at.pop(lane), t - base))
+    return pulses
+
+
+def judge(world: TwinWorld, edges: list[tuple[float, int, bool]], base: float,
+          distance_cm: float, lanes: tuple[JetLane, ...], coils: tuple[int, ...],
+          valve_s: float) -> tuple[list[Hit], set[int]]:
+    """Pulses from the module's edge log (monotonic times; base = the twin's t = 0) against the
+    objects' jet-line crossings. Returns the hits and the objects hit."""
+    pulses = pulses_from_edges(edges, base, coils)
     hits: list[Hit] = []
     hit_ids: set[int] = set()
     for o in world.objects:

@@ -1,0 +1,89 @@
+"""The twin's simulated I/O module in a process of its own, as a real module is a device of its
+own: the belt loop's rendering and pipeline would otherwise hold the interpreter while a Modbus
+request waits. It serves Modbus TCP on a free loopback port and reports every coil edge, on the
+system-wide monotonic clock, to its parent.
+
+    child:  python -m daemon.sim.module_host --coils N
+            stdout: "port P" once, then "edge T COIL 0|1" per coil change; exits on stdin EOF
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import threading
+from typing import IO
+
+from firmware_io.simdevice import SimIoDevice
+
+Edge = tuple[float, int, bool]
+
+
+class ModuleHost:
+    """Parent side: start the module process, and collect its edges in a reader thread."""
+
+    def __init__(self, coils: int, start_timeout_s: float = 20.0) -> None:
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "daemon.sim.module_host", "--coils", str(coils)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert self._proc.stdout is not None
+        self._lock = threading.Lock()
+        self._edges: list[Edge] = []
+        ready = threading.Event()
+        self.port = 0
+        self._reader = threading.Thread(target=self._read, args=(self._proc.stdout, ready),
+                                        name="vegbot-twin-module", daemon=True)
+        self._reader.start()
+        if not ready.wait(start_timeout_s):
+            self.close()
+            raise RuntimeError(f"simulated I/O module process gave no port in "
+                               f"{start_timeout_s:g} s")
+
+    def _read(self, out: IO[str], ready: threading.Event) -> None:
+        for line in out:
+            part = line.split()
+            if part[:1] == ["port"]:
+                self.port = int(part[1])
+                ready.set()
+            elif part[:1] == ["edge"] and len(part) == 4:
+                with self._lock:
+                    self._edges.append((float(part[1]), int(part[2]), part[3] == "1"))
+
+    def edges(self) -> list[Edge]:
+        """Every coil change so far, as (time.monotonic(), coil, value), oldest first."""
+        with self._lock:
+            return list(self._edges)
+
+    def close(self) -> None:
+        if self._proc.stdin is not None:
+            self._proc.stdin.close()
+        try:
+            self._proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._reader.join(2.0)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(prog="python -m daemon.sim.module_host")
+    ap.add_argument("--coils", type=int, default=8)
+    a = ap.parse_args()
+    lock = threading.Lock()
+
+    def edge(t: float, coil: int, on: bool) -> None:
+        with lock:
+            print(f"edge {t:.6f} {coil} {int(on)}", flush=True)
+
+    dev = SimIoDevice(tcp=("127.0.0.1", 0), coils=a.coils, on_edge=edge).start()
+    print(f"port {dev.tcp_address[1]}", flush=True)
+    try:
+        sys.stdin.read()  # until the parent closes the pipe, or dies
+    finally:
+        dev.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

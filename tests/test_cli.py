@@ -200,9 +200,14 @@ def test_demo_simulates_learns_scores_and_draws_its_curve(tmp_path):
     import cv2
 
     curve = tmp_path / "curve.png"
-    r = vegbot("demo", "--minutes", "0.5", "--curve", str(curve))
+    r = vegbot("demo", "--replay", "--minutes", "0.5", "--curve", str(curve))
     assert r.returncode == 0, r.stderr
     for needle in ("Table I", "Labels", "Table II", "learning ", str(curve)):
         assert needle in r.stdout, r.stdout
     image = cv2.imread(str(curve))
     assert image is not None and image.shape[0] > 300
+
+
+def test_demo_refuses_a_bad_length_in_one_line():
+    r = vegbot("demo", "--minutes", "0")
+    one_line_error(r, 78, "demo: --minutes must be > 0")

@@ -204,6 +204,12 @@ def test_gate_closes_soon_after_a_task_change() -> None:
             assert judged < 200, seed
         assert gate.why == "recent recall below the bar"
         closes.append(judged)
+        for i in range(100):  # closed, every object is judged: the new kind keeps it closed
+            remove = rng.random() < 1 / 7
+            gate.decided(remove)
+            gate.judge(remove, (not remove) and rng.random() < (1 / 7) / (6 / 7))
+            gate.update(3000.0 + i, None)
+            assert not gate.open, (seed, i)
     assert sorted(closes)[8] <= 50, closes  # the 90th percentile of 10
 
 

@@ -3,7 +3,7 @@ jets, the worker's picks and a task change, with the numbers docs/jets.md report
 
     .venv/bin/python tools/twin_loop.py [--minutes 10] [--seed 0] [--task 1] [--change-to 2]
         [--no-change] [--worker-error 0.02] [--change-after-open-s 90] [--fps 15]
-        [--realtime-priority 0] [--state-dir DIR]
+        [--realtime-priority 0] [--module-priority 0] [--state-dir DIR]
 """
 
 from __future__ import annotations
@@ -28,7 +28,11 @@ def main() -> None:
     ap.add_argument("--worker-error", type=float, default=d.worker_error)
     ap.add_argument("--change-after-open-s", type=float, default=d.change_after_open_s)
     ap.add_argument("--fps", type=float, default=d.fps)
-    ap.add_argument("--realtime-priority", type=int, default=0)
+    ap.add_argument("--realtime-priority", type=int, default=0,
+                    help="SCHED_FIFO priority of the I/O writer thread ([io] realtime_priority)")
+    ap.add_argument("--module-priority", type=int, default=0,
+                    help="SCHED_FIFO priority of the simulated module's process (it stands in "
+                    "for hardware with its own CPU)")
     ap.add_argument("--state-dir", type=Path)
     a = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
@@ -36,7 +40,8 @@ def main() -> None:
     opts = LoopOptions(minutes=a.minutes, seed=a.seed, task=a.task, fps=a.fps,
                        change_to=None if a.no_change else a.change_to,
                        worker_error=a.worker_error, change_after_open_s=a.change_after_open_s,
-                       realtime_priority=a.realtime_priority)
+                       realtime_priority=a.realtime_priority,
+                       module_priority=a.module_priority)
     with tempfile.TemporaryDirectory(prefix="vegbot-twin-") as tmp:
         state = a.state_dir if a.state_dir is not None else Path(tmp)
         state.mkdir(parents=True, exist_ok=True)

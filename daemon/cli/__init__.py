@@ -21,7 +21,7 @@ cameras (anterior: before the picking area; posterior: after it), then does the 
 with air jets.
 
 Start here:
-  vegbot demo                                   simulate a belt, watch it, score what was seen
+  vegbot demo                                   the closed-loop twin: learn, open the gate, jet
   vegbot simulate --out DIR --minutes 5         render two-camera footage with ground truth
   vegbot replay --config DIR/scene.toml --events ev.jsonl
                                                 run the pipeline on recorded footage

@@ -129,19 +129,28 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "demo",
-        help="simulate a belt, watch and learn from it, print the scores and a learning curve",
-        description="Simulate a belt with a worker removing one kind, run the whole pipeline "
-        "on it (detection, tracking, labels, online learning, predictions), print Table I, "
-        "the labels and Table II over the second half, and write the learning curve. Needs "
-        "no hardware and no arguments.",
+        help="the closed-loop twin: learn, earn the trust gate, let the jets take over",
+        description="A simulated belt rendered live for both cameras, with a worker removing "
+        "one kind and air jets on a simulated Modbus I/O module. The whole pipeline runs on it "
+        "in real time (detection, tracking, labels, online learning, ONNX inference, the trust "
+        "gate, the jet schedule): the gate stays closed while the model learns, opens once it "
+        "has proven itself against the worker, the jets take over and the worker's picks drop; "
+        "then the worker is told to pick another kind and the gate closes again. About 6 "
+        "minutes; needs no hardware and no arguments. --replay instead simulates footage, "
+        "replays it flat out, prints the scores and writes a learning curve.",
     )
-    p.add_argument("--minutes", type=float, default=2.0)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--keep", help="keep the footage and events in this folder")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="belt minutes at most (twin: 10; --replay: the clip, 2)")
+    p.add_argument("--seed", type=int, default=None, help="(twin: 0; --replay: 1)")
+    p.add_argument("--replay", action="store_true",
+                   help="the older demo: simulate footage, replay, score, draw the curve")
+    p.add_argument("--change-after-open-s", type=float, default=90.0,
+                   help="twin: how long the jets run before the worker's task changes")
+    p.add_argument("--keep", help="--replay: keep the footage and events in this folder")
     p.add_argument(
         "--curve",
         default="vegbot-demo-curve.png",
-        help="where to write the learning curve (default: ./vegbot-demo-curve.png)",
+        help="--replay: where to write the learning curve (default: ./vegbot-demo-curve.png)",
     )
     p.set_defaults(func=cmd_demo)
 
@@ -299,6 +308,37 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    if not args.replay:
+        return _demo_twin(args)
+    args.minutes = 2.0 if args.minutes is None else args.minutes
+    args.seed = 1 if args.seed is None else args.seed
+    return _demo_replay(args)
+
+
+def _demo_twin(args: argparse.Namespace) -> int:
+    import logging
+
+    from daemon.sim.loop import LoopOptions, run_loop
+
+    opts = LoopOptions(minutes=10.0 if args.minutes is None else args.minutes,
+                       seed=0 if args.seed is None else args.seed,
+                       change_after_open_s=args.change_after_open_s)
+    if not (opts.minutes > 0 and opts.change_after_open_s >= 0):
+        raise ConfigError("demo: --minutes must be > 0 and --change-after-open-s >= 0")
+    # The story lines below say what the gate does; its own warnings would say it twice.
+    logging.getLogger("vegbot.jets").setLevel(logging.ERROR)
+    print(f"A belt at 50 cm/s, rendered live for both cameras ({opts.width}x{opts.height}, "
+          f"{opts.fps:g} fps); the worker removes kind {opts.task} (tomatoes) and errs "
+          f"{100 * opts.worker_error:g} %; jets at {opts.jet_cm:g} cm on a simulated Modbus "
+          f"module, [jets] mode = \"assist\". The model learns from the worker; the jets "
+          "fire only once the trust gate opens. Real time, about 6 minutes.", flush=True)
+    with tempfile.TemporaryDirectory(prefix="vegbot-demo-") as tmp:
+        result = run_loop(opts, Path(tmp), say=lambda line: print(line, flush=True))
+    print("\n".join(result.report()))
+    return 0
+
+
+def _demo_replay(args: argparse.Namespace) -> int:
     from daemon.evaluate.curves import write_curve
     from daemon.evaluate.score import object_records, score
     from daemon.evaluate.truth import load_truth

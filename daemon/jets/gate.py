@@ -20,9 +20,9 @@ rise with precision and fall with omission). Before the jets fire every object i
 strata are just a partition of the same objects.
 
 The gate opens when all three bounds reach their bars and the model is fresh; it closes when any
-falls `hysteresis` below its bar, when the judged would-keep objects since it opened hold
-`change_evidence` nats of evidence that recall has fallen below its bar, or when the model goes
-stale (no new model for `stale_model_s`, or the learner process is dead). Every open and close
+falls `hysteresis` below its bar, when the judged would-keep objects hold `change_evidence`
+nats of evidence that recall has fallen below its bar, or when the model goes stale (no
+new model for `stale_model_s`, or the learner process is dead). Every open and close
 is one log line with the bounds.
 
 The change detector. A task change shows first in the would-keep stratum, as targets the model
@@ -36,8 +36,10 @@ recall sits exactly at its bar when the omission rate is
 
 and the detector weighs "omission p_bar / 2" (recall comfortably above the bar) against
 "omission 2 p_bar" (well below it): a pick adds ln 4, a kept object ln((1 - 2 p_bar) /
-(1 - p_bar / 2)), the sum never goes below zero, and it starts at zero each time the gate opens.
-Both hypotheses are set by the bar alone, not by any one belt.
+(1 - p_bar / 2)), and the sum never goes below zero. The gate opens only while the sum is zero:
+after the detector has closed it, the long windows still remember the old task, and only a run
+of would-keep objects the worker also kept clears the evidence. Both hypotheses are set by the
+bar alone, not by any one belt.
 docs/jets.md gives the calculation behind the default bars and windows.
 """
 
@@ -92,7 +94,7 @@ class TrustGate:
         self._remove: deque[bool] = deque(maxlen=cfg.remove_window)  # worker removed it?
         self._keep: deque[bool] = deque(maxlen=cfg.keep_window)
         self._decided: deque[bool] = deque(maxlen=cfg.remove_window + cfg.keep_window)
-        self.evidence = 0.0  # nats that recall fell below its bar, since the gate opened
+        self.evidence = 0.0  # nats that recall fell below its bar (Page's CUSUM)
         self.judged = 0
 
     def decided(self, would_remove: bool) -> None:
@@ -102,7 +104,7 @@ class TrustGate:
     def judge(self, would_remove: bool, worker_removed: bool) -> None:
         """An object whose outcome the worker decided (never one the jets removed)."""
         (self._remove if would_remove else self._keep).append(worker_removed)
-        if not would_remove and self.open:
+        if not would_remove:
             self.evidence = max(0.0, self.evidence + self._weight(worker_removed))
         self.judged += 1
 
@@ -142,10 +144,12 @@ class TrustGate:
         bars = (self.cfg.agreement_bar, self.cfg.precision_bar, self.cfg.recall_bar)
         have = (b.agreement, b.precision, b.recall)
         if not self.open:
-            if stale is None and all(h >= bar for h, bar in zip(have, bars, strict=True)):
+            # Not while the change detector holds any evidence: once it has closed the gate,
+            # the long windows still remember the old task and would reopen it at once.
+            if stale is None and self.evidence == 0.0 and all(
+                    h >= bar for h, bar in zip(have, bars, strict=True)):
                 self.open = True
                 self.opened += 1
-                self.evidence = 0.0
                 log.warning("trust gate OPEN at t=%.1f s: %s", t, b.describe(),
                             extra={"JETS_GATE": "open", "GATE_AGREEMENT": round(b.agreement, 4),
                                "GATE_PRECISION": round(b.precision, 4),

@@ -75,6 +75,7 @@ class LoopOptions:
     jet_cm: float = 55.0
     audit_fraction: float = 0.1
     realtime_priority: int = 0  # the I/O writer's SCHED_FIFO priority (0: none)
+    module_priority: int = 0  # the simulated module's process, standing in for hardware
     mode: str = "assist"  # [jets] mode; "active" fires at every p_remove >= threshold
     threshold: float = 0.5  # [learn] threshold
 
@@ -187,7 +188,7 @@ def run_loop(opts: LoopOptions, state_dir: Path,
     p = plan(sim)
     later = plan(replace(sim, task=opts.change_to)).outcomes if opts.change_to is not None \
         else None
-    device = ModuleHost(coils=8)
+    device = ModuleHost(coils=8, priority=opts.module_priority)
     try:
         return _run(opts, sim, state_dir, say, say_every_s, device, p, later)
     finally:

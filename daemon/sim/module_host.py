@@ -10,6 +10,7 @@ system-wide monotonic clock, to its parent.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import threading
@@ -23,9 +24,12 @@ Edge = tuple[float, int, bool]
 class ModuleHost:
     """Parent side: start the module process, and collect its edges in a reader thread."""
 
-    def __init__(self, coils: int, start_timeout_s: float = 20.0) -> None:
+    def __init__(self, coils: int, priority: int = 0, start_timeout_s: float = 20.0) -> None:
+        """priority: SCHED_FIFO for the module's process (0: the normal scheduler), standing in
+        for a device with a CPU of its own, as tools/bench_io.py's does."""
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "daemon.sim.module_host", "--coils", str(coils)],
+            [sys.executable, "-m", "daemon.sim.module_host", "--coils", str(coils),
+             "--priority", str(priority)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert self._proc.stdout is not None
         self._lock = threading.Lock()
@@ -69,7 +73,14 @@ class ModuleHost:
 def main() -> int:
     ap = argparse.ArgumentParser(prog="python -m daemon.sim.module_host")
     ap.add_argument("--coils", type=int, default=8)
+    ap.add_argument("--priority", type=int, default=0)
     a = ap.parse_args()
+    if a.priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.priority))
+        except OSError as e:
+            print(f"module_host: SCHED_FIFO {a.priority} refused ({e}); normal scheduler",
+                  file=sys.stderr)
     lock = threading.Lock()
 
     def edge(t: float, coil: int, on: bool) -> None:

@@ -26,7 +26,10 @@ def test_twin_removes_what_the_jets_hit_and_the_daemon_sees_it_gone(tmp_path: Pa
     # learning (jetted); one still seen there is a jet miss. Its count matches the truth's.
     s = r.jet_stats
     assert s.fired == len(fired)
-    assert s.jetted >= len(hit) - 2, r.report()
+    # (Those that crossed the jet in the last seconds were never due at the posterior view.)
+    due = [oid for oid in hit if next(o for o in r.objects if o.id == oid).jet_t
+           < r.seconds - 4.0]
+    assert s.jetted >= len(due), r.report()
     assert s.jet_misses <= len(fired) - len(hit) + 2, r.report()
     # The air took them before the worker: none of them is a worker's pick.
     assert not any(o.jetted and o.id in r.worker_t for o in r.objects)

@@ -55,10 +55,11 @@ log = logging.getLogger("vegbot.twin")
 @dataclass(frozen=True)
 class LoopOptions:
     """Defaults keep it affordable on two shared cores: 320 x 240 frames at 6 px/cm and 15 fps
-    (the belt moves 3.3 cm a frame at 50 cm/s), one jet lane across the belt. The views are
-    120 cm apart, the worker half way, the jets at 55 cm: an object's track ends once it has
+    (the belt moves 3.3 cm a frame at 50 cm/s), four jet lanes across the belt. The views are
+    150 cm apart, the worker half way, the jets at 70 cm: an object's track ends once it has
     left the anterior view (27 cm plus its radius), and its prediction, decision and the
-    pulse's commit (`commit_s` ahead) must all come in the ~0.5 s before it reaches the jet."""
+    pulse's commit (`commit_s` ahead) must all come in the ~0.8 s before it reaches the jet
+    (at 55 cm, ~0.5 s, a loaded machine's inference was too late for one target in four)."""
 
     minutes: float = 10.0  # the most belt time; the story may end sooner
     seed: int = 0
@@ -71,8 +72,8 @@ class LoopOptions:
     px_per_cm: float = 6.0
     width: int = 320
     height: int = 240
-    distance_cm: float = 120.0
-    jet_cm: float = 55.0
+    distance_cm: float = 150.0
+    jet_cm: float = 70.0
     audit_fraction: float = 0.1
     realtime_priority: int = 0  # the I/O writer's SCHED_FIFO priority (0: none)
     module_priority: int = 0  # the simulated module's process, standing in for hardware
@@ -165,12 +166,15 @@ def loop_config(opts: LoopOptions, roi: tuple[int, int, int, int], port: int) ->
         "cameras": {"fps": opts.fps, "distance_cm": opts.distance_cm,
                     "px_per_cm": opts.px_per_cm,
                     "anterior": dict(cam), "posterior": dict(cam)},
-        "io": {"backend": "tcp", "host": "127.0.0.1", "port": port, "lanes": [0],
+        "io": {"backend": "tcp", "host": "127.0.0.1", "port": port, "lanes": [0, 1, 2, 3],
                # The module shares two busy cores with the loop here; a real one has its own.
                "timeout_ms": 250,
                "realtime_priority": opts.realtime_priority},
         "learn": {"threshold": opts.threshold},
+        # Four lanes of 7.5 cm across the 30 cm belt (the outer ones reach past its edges).
         "jets": {"mode": opts.mode, "distance_cm": opts.jet_cm,
+                 "lanes": [{"from_cm": a, "to_cm": b, "io_lane": i} for i, (a, b) in
+                           enumerate(((-20.0, -7.5), (-7.5, 0.0), (0.0, 7.5), (7.5, 20.0)))],
                  "audit_fraction": opts.audit_fraction},
     })
 
@@ -239,8 +243,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
         near = [o for o in objs[max(0, i - 6): i + 6] if abs(o.mark_cm - m) < max(3.0, o.radius_cm)]
         if not near:
             return None
-        return min(near, key=lambda o: (o.mark_cm - m) ** 2
-                   + (abs(o.across_cm) - abs(tr.across_cm)) ** 2).id
+        return min(near, key=lambda o: (o.mark_cm - m) ** 2 + (o.across_cm - tr.across_cm) ** 2).id
 
     def decided(d: Decision, tr: TrackSummary | None) -> None:
         res.decisions[d.track] = (d, match(tr))

@@ -16,8 +16,9 @@ one base to another except through this module. Four bases:
 
 The I/O module and the cameras share the machine's monotonic clock, so unlike Klipper's MCU
 clock there is no drift to regress: the conversion is an offset. The one estimate on the path is
-belt travel → run_s, which extrapolates at the current speed estimate and refuses to predict
-while the belt is (nearly) stopped: such a prediction would be a guess.
+belt travel → run_s, which extrapolates at the current speed and acceleration estimate and
+refuses to predict while the belt is (nearly) stopped or stopping: such a prediction would be a
+guess.
 """
 
 from __future__ import annotations
@@ -63,16 +64,16 @@ class Clocks:
 
     def run_at_belt(self, target_cm: float, now_run_s: float, min_speed_cm_s: float
                     ) -> float | None:
-        """When (run_s) the odometer is predicted to read target_cm, at the current speed
-        estimate; a target already passed gives its interpolated past time. None while the belt
-        runs slower than min_speed_cm_s: the arrival is then unknown, not late."""
+        """When (run_s) the odometer is predicted to read target_cm, at the current speed and
+        acceleration estimate; a target already passed gives its interpolated past time. None
+        while the belt runs slower than min_speed_cm_s, now or at the arrival (it is stopping):
+        the arrival is then unknown, not late."""
         now_cm = self.belt.odometer(now_run_s)
         if target_cm <= now_cm:
             return _past(self.belt, target_cm, now_run_s)
-        speed = self.belt.speed_cm_s
-        if not (speed >= min_speed_cm_s and speed > 0 and math.isfinite(speed)):
+        if not math.isfinite(self.belt.speed_cm_s):
             return None
-        return now_run_s + (target_cm - now_cm) / speed
+        return self.belt.time_at(target_cm, now_run_s, max(min_speed_cm_s, 1e-9))
 
 
 _PAST_HORIZON_S = 600.0  # BeltMotion keeps at least this much history

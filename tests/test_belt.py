@@ -1,6 +1,21 @@
+import numpy as np
 import pytest
 
 from daemon.vision.belt import BeltFrame, BeltMotion
+
+FPS = 30.0
+
+
+def _drive(belt: BeltMotion, speeds: list[float], samples_of, t0: float = 0.0) -> list[float]:
+    """Advance tick by tick, belt moving at speeds[k] over the frame ending at tick k; returns
+    the true travel at each tick (samples_of(k, v) gives that tick's velocity samples)."""
+    travel, true = 0.0, []
+    for k, v in enumerate(speeds):
+        if k:
+            travel += v / FPS
+        belt.advance(t0 + k / FPS, samples_of(k, v))
+        true.append(travel)
+    return true
 
 
 def test_odometer_integrates_the_speed_in_force():
@@ -46,3 +61,63 @@ def test_belt_frame_axes(direction, downstream):
     assert g.along_cm(320, 240) == 0
     dx, dy = g.shift_px(2.0)
     assert g.along_cm(320 + dx, 240 + dy) == pytest.approx(2.0)
+
+
+def test_a_speed_change_shows_in_the_odometer_within_the_tick_it_happens():
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [20.0] * 10
+    true = _drive(belt, speeds, lambda k, v: [v, v, v])
+    for k in range(30, 40):
+        assert belt.odometer(k / FPS) == pytest.approx(true[k], abs=1e-9)
+    assert belt.speed_cm_s == pytest.approx(20.0, abs=1e-6)
+
+
+def test_a_lone_object_shows_a_stop_one_tick_late_and_the_odometer_is_mended():
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [0.0] * 10
+    true = _drive(belt, speeds, lambda k, v: [v])
+    assert belt.odometer(30 / FPS) == pytest.approx(true[30])  # the held tick, integrated at 0
+    assert belt.odometer(39 / FPS) == pytest.approx(true[39])
+    assert belt.speed_cm_s == pytest.approx(0.0, abs=1e-6)
+
+
+def test_one_jostled_object_or_a_merged_pair_does_not_move_the_odometer():
+    belt = BeltMotion(50.0)
+    jolts = {20: [50.0, 50.0, 140.0],  # one object pushed by a hand
+             25: [90.0, 90.0, 50.0],  # two tracks of a touching pair jump as their blobs merge
+             30: [160.0]}  # the only object on the belt, jostled once
+
+    def samples(k: int, v: float) -> list[float]:
+        return jolts.get(k, [v, v] if k > 28 else [v, v, v])
+
+    true = _drive(belt, [50.0] * 40, samples)
+    assert belt.odometer(39 / FPS) == pytest.approx(true[39], abs=1e-9)
+    assert belt.rejected == 1 + 2 + 1
+
+
+def test_speed_and_arrival_follow_a_ramp_without_lag():
+    belt = BeltMotion(50.0)
+    # 50 cm/s, then slowing at 100 cm/s^2 (a stop in 0.5 s)
+    speeds = [50.0] * 30 + [max(50.0 - 100.0 * (k + 0.5) / FPS, 0.0) for k in range(8)]
+    true = _drive(belt, speeds, lambda k, v: [v, v, v])
+    now = 37 / FPS
+    v_now = 50.0 - 100.0 * 8 / FPS  # at the tick, not the middle of its frame
+    assert belt.speed_cm_s == pytest.approx(v_now, abs=0.05)
+    assert belt.accel_cm_s2 == pytest.approx(-100.0, rel=0.01)
+    # The arrival 1.5 cm ahead on the ramp: v t - 50 t^2 = 1.5
+    ahead = true[-1] + 1.5
+    t_true = (v_now - np.sqrt(v_now**2 - 4 * 50.0 * 1.5)) / (2 * 50.0)
+    assert belt.time_at(ahead, now, 1.0) == pytest.approx(now + t_true, abs=5e-4)
+
+
+def test_position_noise_does_not_accumulate_in_the_odometer():
+    rng = np.random.default_rng(0)
+    belt = BeltMotion(50.0)
+    sigma = 0.05  # cm, a tracked centre's jitter
+    noise = rng.normal(0.0, sigma, (600, 3))
+    # each sample is the difference of two noisy positions of the same three objects
+    true = _drive(belt, [50.0] * 600,
+                  lambda k, v: [v + (noise[k, i] - noise[k - 1, i]) * FPS for i in range(3)]
+                  if k else [v] * 3)
+    err = [belt.odometer(k / FPS) - true[k] for k in range(600)]
+    assert max(abs(e) for e in err) < 4 * sigma  # a random walk would reach ~ sigma * sqrt(600)

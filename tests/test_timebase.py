@@ -45,8 +45,8 @@ def test_belt_travel_and_its_inverse_round_trip_across_a_speed_change() -> None:
     belt = _belt([(2.0, 50.0), (2.0, 20.0)])
     c = Clocks(30.0, belt)
     now = 4.0
-    # the estimate follows the change after half its median window (7 ticks), about 4 cm here
-    assert c.belt_cm(now) == pytest.approx(50 * 2 + 20 * 2, abs=5.0)
+    # the odometer integrates each tick's measured travel: the change shows at once
+    assert c.belt_cm(now) == pytest.approx(50 * 2 + 20 * 2, abs=1e-6)
     for t in (0.5, 1.9, 2.7, 3.9):
         cm = c.belt_cm(t)
         assert c.run_at_belt(cm, now, 3.0) == pytest.approx(t, abs=1e-6)

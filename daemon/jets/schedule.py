@@ -86,7 +86,7 @@ class Schedule:
                     del self.plans[track]  # it may have passed the jet unseen: not fired blind
                     self.stats.blind += 1
                 continue
-            plan.ms = pulse_ms(self.cfg, plan.radius_cm, belt.speed_cm_s)
+            plan.ms = pulse_ms(self.cfg, plan.radius_cm, belt.speed_at(arrival))
             plan.on_s = arrival - self.valve_s - plan.ms / 2000.0
             if plan.on_s < now_s:
                 del self.plans[track]

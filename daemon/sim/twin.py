@@ -5,7 +5,8 @@ truth of which pulse hit what.
 The belt, objects and worker come from `scenario.plan` (the same ones `vegbot simulate` renders).
 The perception side is replaced by what a perfect tracker would report: each object's mark (the
 odometer when its centre crossed the anterior view centre), lateral position and radius, handed
-over when its centre leaves the anterior view, and every tick's true belt speed. What is then
+over when its centre leaves the anterior view, and every tick's true belt travel over the frame
+(as a velocity sample, what a tracker measures). What is then
 exercised for real is everything after perception: decisions, the belt-travel schedule, the time
 bases, the I/O process and the Modbus writes.
 
@@ -198,7 +199,9 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
             delay = base + t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            belt.advance(t, [float(world.speed[k])])
+            # What a tracker measures: the belt's travel over the frame that ends now.
+            moved = world.travel[k] - world.travel[k - 1] if k else world.speed[0] / world.fps
+            belt.advance(t, [float(moved) * world.fps])
             events = []
             while nxt < len(queue) and world.leaves_view(queue[nxt]) <= world.travel[k]:
                 o = queue[nxt]

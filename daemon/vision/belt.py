@@ -7,9 +7,12 @@ in one place."""
 from __future__ import annotations
 
 import bisect
+import math
 import statistics
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 _AXES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
 
@@ -47,45 +50,246 @@ class BeltFrame:
 
 
 class BeltMotion:
-    """Online speed estimate (cm/s) from tracked objects, and the odometer it drives.
+    """The belt's odometer (cm) and speed, measured tick by tick from tracked objects.
 
-    Each frame contributes the median of its tracks' along-belt velocities; the estimate is the
-    median of the last few frames' values, so one jostled object or a merge does not move it, yet
-    a stop shows within a few frames. With nothing to measure, the last estimate holds."""
+    A tick is one camera frame. Each matched track reports the belt velocity it saw over the
+    frame interval ending at the tick (its along-belt displacement / dt). The tick's travel is
+    the consensus of those samples times the tick's length: the odometer integrates measured
+    displacements, so it follows a speed change or a stop within the tick it happens in, and a
+    track followed from frame to frame telescopes (its noise does not accumulate).
 
-    def __init__(self, nominal_cm_s: float, window: int = 7, history_s: float = 600.0) -> None:
+    Outliers (a jostled or picked object, a merge or a split moving a blob's centre): a sample
+    counts when it lies within the tolerance of the prediction (the recent estimate carried on
+    by its acceleration), or when most of the tick's samples agree with each other (the belt
+    changed: every object on it moved alike). A lone sample that disagrees is held for one
+    tick: if the next tick agrees with it the change was real and the held tick is integrated
+    at it; otherwise it is dropped. The tolerance is a share of the speed (`REL_TOL`) or a
+    multiple of the measurement noise, estimated online from how the samples scatter about
+    each tick's consensus (pixels, px/cm and fps all in it), whichever is larger.
+
+    `speed_cm_s` and `accel_cm_s2` are a straight-line fit of the last ticks' velocities (over
+    `fit_s`, at least three ticks) at the last measured tick. They extrapolate the odometer
+    beyond it, the acceleration no further ahead than the time it was measured over: within a
+    ramp of the belt drive the fit is exact, so a prediction a tenth of a second ahead (the
+    jets) does not lag the ramp. With nothing to measure, the extrapolation goes on (and
+    `measured_t` says since when)."""
+
+    REL_TOL = 0.25  # a belt's speed does not change by a quarter within one frame, except by
+    # stopping or starting, which every object shows alike (or the next frame confirms)
+    NOISE_TOL = 4.0  # robust standard deviations of one sample
+    FLOOR_CM_S = 0.5  # the least tolerance: sub-pixel noise on a stopped belt is no outlier
+    MIN_FIT = 3  # ticks in the speed fit, at least
+
+    def __init__(self, nominal_cm_s: float, history_s: float = 600.0, fit_s: float = 0.3) -> None:
         self.speed_cm_s = nominal_cm_s
-        self._recent: deque[float] = deque(maxlen=window)
+        self.accel_cm_s2 = 0.0
         self._t: list[float] = []
         self._odo: list[float] = []
+        self._v: list[float | None] = []  # measured velocity of the segment ending at each knot
         self._history_s = history_s
+        self._fit_s = fit_s
+        # The extrapolation starts at (t, odometer) of the last measured tick, with speed_cm_s
+        # and accel_cm_s2; the acceleration reaches no further than the time it was fit over.
+        self._anchor = (0.0, 0.0)
+        self._reach_s = 0.0
+        # The open tick (the last knot): its samples (a second camera may add more at the same
+        # stamp), the prediction they are judged against, and the previous knot as it stood.
+        self._open: list[float] = []
+        self._prior = nominal_cm_s
+        self._prev: tuple[float, float | None] | None = None
+        # A lone sample unlike the prediction: (value, its deviation), the last tick's and this.
+        self._held: tuple[float, float] | None = None
+        self._held_next: tuple[float, float] | None = None
+        self._residuals: deque[float] = deque(maxlen=200)
+        self._noise = 0.0
+        self._fit_rms: deque[float] = deque(maxlen=300)  # residual of each tick's full fit
+        self._fit_noise = 0.0  # their median: how well a parabola fits this belt as a rule
         self.samples = 0
+        self._rejected_closed = 0
+        self._rejected_open = 0
         self.measured_t: float | None = None  # last tick that had a measurement
 
+    @property
+    def rejected(self) -> int:
+        """Samples left out as outliers so far."""
+        return self._rejected_closed + self._rejected_open
+
+    # --- measuring ---------------------------------------------------------------------------
+
     def advance(self, t: float, samples_cm_s: list[float]) -> None:
-        """Close the clock tick at t: fix the odometer at t with the speed that was in force (the
-        same value travel() extrapolated during the tick), then take in the tick's samples."""
+        """Close the clock tick at t with the belt velocities measured over the frame interval
+        that ends at t. A second call at the same t (the other camera's frame) adds its samples
+        to the same tick."""
         if not self._t:
             self._t.append(t)
             self._odo.append(0.0)
+            self._v.append(None)
+            self._anchor = (t, 0.0)
         elif t > self._t[-1]:
-            self._odo.append(self._odo[-1] + self.speed_cm_s * (t - self._t[-1]))
+            self._open = []
+            self._rejected_closed += self._rejected_open
+            self._rejected_open = 0
+            self._held, self._held_next = self._held_next, None
+            self._prev = (self._odo[-1], self._v[-1])
+            self._prior = self.speed_at((self._t[-1] + t) / 2)
             self._t.append(t)
+            self._odo.append(self._extrapolate(t))
+            self._v.append(None)
+            if len(self._residuals) >= 10:
+                self._noise = 1.4826 * statistics.median(self._residuals)
+            if self._fit_rms:
+                self._fit_noise = statistics.median(self._fit_rms)
             if self._t[-1] - self._t[0] > self._history_s * 1.5:
                 cut = bisect.bisect_left(self._t, self._t[-1] - self._history_s)
-                del self._t[:cut], self._odo[:cut]
+                del self._t[:cut], self._odo[:cut], self._v[:cut]
         if samples_cm_s:
-            self._recent.append(statistics.median(samples_cm_s))
-            self.speed_cm_s = statistics.median(self._recent)
             self.samples += len(samples_cm_s)
-            self.measured_t = t
+            self._open += samples_cm_s
+            self._measure()
+
+    def _tolerance(self, scale: float) -> float:
+        # Until the noise is known (a few ticks), as loose as the speed: a wrong start is worse.
+        noise = self._noise if len(self._residuals) >= 10 else abs(scale) / self.NOISE_TOL
+        return max(self.REL_TOL * abs(scale), self.NOISE_TOL * noise, self.FLOOR_CM_S)
+
+    def _measure(self) -> None:
+        s, p = self._open, self._prior
+        m = statistics.median(s)
+        tol = self._tolerance(max(abs(p), abs(m)))
+        near = [x for x in s if abs(x - p) <= tol]  # as predicted
+        moved = [x for x in s if abs(x - m) <= tol and abs(x - p) > tol]  # alike, otherwise
+        held = self._held
+        use_held = False
+        if len(moved) >= 3 and len(moved) > 2 * len(near):
+            # Most objects, several of them, moved alike and not as predicted: the belt did.
+            # (Two are not enough: the two tracks of a touching pair jump together when their
+            # blobs merge or split.)
+            v: float | None = statistics.fmean(moved)
+        elif near and (len(moved) < 3 or len(near) >= len(moved)):
+            v = statistics.fmean(near)
+        elif held is not None and (m - p) * held[1] > 0:
+            # Two ticks in a row off the prediction the same way: the belt changed speed (a
+            # jostle, a merge or a split is a one-off jump). The held tick is integrated at its
+            # sample.
+            v, use_held = statistics.fmean(moved or s), True
+        else:
+            v = None  # off the prediction, and not by most: wait for the next tick
+        self._integrate(v, use_held)
+        if v is None:
+            self._held_next = (m, m - p)
+            self._rejected_open = len(s)
+            return
+        self._held_next = None
+        self._rejected_open = sum(1 for x in s if abs(x - v) > tol)
+        if len(s) >= 2:
+            self._residuals.extend(abs(x - v) for x in s)
+
+    def _integrate(self, v: float | None, use_held: bool) -> None:
+        """Fix the last two knots: the previous one as it stood (or at the held sample, now
+        confirmed), the last one at v (or as predicted, v None)."""
+        n = len(self._t)
+        if n >= 2 and self._prev is not None:
+            self._odo[-2], self._v[-2] = self._prev
+            if use_held and n >= 3 and self._held is not None:
+                self._v[-2] = self._held[0]
+                self._odo[-2] = self._odo[-3] + self._held[0] * (self._t[-2] - self._t[-3])
+        if v is None:
+            return
+        if n >= 2:
+            self._v[-1] = v
+            self._odo[-1] = self._odo[-2] + v * (self._t[-1] - self._t[-2])
+        self.measured_t = self._t[-1]
+        self._anchor = (self._t[-1], self._odo[-1])
+        self._fit(v)
+
+    def _fit(self, last: float) -> None:
+        """Speed and acceleration at the last knot: a parabola through the odometer over the
+        last fit_s (knots without a measurement lie on the prediction). Where it does not fit (its
+        residual well above the usual, so the belt changed course inside the window: a ramp
+        began or ended) the window halves, down to the last segment alone. The acceleration is
+        kept only where it stands out of the fit's own noise (twice its standard error);
+        otherwise a straight line: a steady belt's speed is not bent by noise."""
+        n = 1
+        start = self._t[-1] - self._fit_s
+        while n < len(self._t) and (self._t[-n - 1] >= start or n <= self.MIN_FIT):
+            n += 1
+        usual = self.NOISE_TOL * self._fit_noise + 1e-6
+        first = True
+        while n > self.MIN_FIT:
+            tau = np.array(self._t[-n:]) - self._t[-1]
+            odo = np.array(self._odo[-n:]) - self._odo[-1]
+            quad = np.vander(tau, 3)
+            coef, *_ = np.linalg.lstsq(quad, odo, rcond=None)
+            resid = odo - quad @ coef
+            rms = math.sqrt(float(resid @ resid) / (n - 3))
+            if first:
+                self._fit_rms.append(rms)
+                first = False
+            if rms <= usual:
+                a = 2.0 * float(coef[0])
+                cov = rms * rms * np.linalg.pinv(quad.T @ quad)
+                if abs(a) <= 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
+                    line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
+                    self.speed_cm_s, self.accel_cm_s2, self._reach_s = float(line[0]), 0.0, 0.0
+                else:
+                    self.speed_cm_s, self.accel_cm_s2 = float(coef[1]), a
+                    self._reach_s = float(-tau[0])
+                return
+            n = n // 2
+        self.speed_cm_s, self.accel_cm_s2, self._reach_s = last, 0.0, 0.0
+
+    # --- reading -----------------------------------------------------------------------------
+
+    def speed_at(self, t: float) -> float:
+        """The speed predicted for t (at or after the last measured tick)."""
+        tau = min(max(t - self._anchor[0], 0.0), self._reach_s)
+        v = self.speed_cm_s + self.accel_cm_s2 * tau
+        return 0.0 if self.speed_cm_s * v < 0 else v  # a slowing belt stops, it does not turn
+
+    def _ramp(self) -> float:
+        """How long the acceleration applies beyond the anchor: its reach, or until a stop."""
+        v, a = self.speed_cm_s, self.accel_cm_s2
+        if a and v * (v + a * self._reach_s) < 0:
+            return -v / a
+        return self._reach_s
+
+    def _extrapolate(self, t: float) -> float:
+        """Odometer at t from the last measured tick."""
+        t0, odo0 = self._anchor
+        tau = max(t - t0, 0.0)
+        v, a = self.speed_cm_s, self.accel_cm_s2
+        r = min(tau, self._ramp())
+        return odo0 + v * r + a * r * r / 2 + self.speed_at(t0 + r) * (tau - r)
+
+    def time_at(self, target_cm: float, now: float, min_speed_cm_s: float) -> float | None:
+        """When (at or after now, the last tick or later) the odometer is predicted to read
+        target_cm, at the current speed and acceleration. None while the belt runs slower than
+        min_speed_cm_s now, or will at the arrival (it is stopping): the arrival is then
+        unknown, not late."""
+        if self.speed_at(now) < min_speed_cm_s:
+            return None
+        t0, odo0 = self._anchor
+        offset = self._odo[-1] - self._extrapolate(self._t[-1]) if self._t else 0.0
+        d = target_cm - offset - odo0  # along the extrapolation, from the anchor
+        v, a, ramp = self.speed_cm_s, self.accel_cm_s2, self._ramp()
+        in_ramp = v * ramp + a * ramp * ramp / 2
+        if d <= in_ramp:
+            # the root of v tau + a tau^2 / 2 = d, in the form that stays exact as a -> 0
+            tau = 2 * d / (v + math.sqrt(max(v * v + 2 * a * d, 0.0)))
+        else:
+            v_end = self.speed_at(t0 + ramp)
+            if v_end <= 0:
+                return None
+            tau = ramp + (d - in_ramp) / v_end
+        arrival = max(t0 + tau, now)
+        return None if self.speed_at(arrival) < min_speed_cm_s else arrival
 
     def odometer(self, t: float) -> float:
-        """Belt travel in cm at time t (interpolated; extrapolated at the current speed)."""
+        """Belt travel in cm at time t (interpolated; extrapolated beyond the last tick)."""
         if not self._t:
             return 0.0
         if t >= self._t[-1]:
-            return self._odo[-1] + self.speed_cm_s * (t - self._t[-1])
+            return self._odo[-1] + self._extrapolate(t) - self._extrapolate(self._t[-1])
         i = bisect.bisect_right(self._t, t)
         if i == 0:
             return self._odo[0]

@@ -102,3 +102,52 @@ def test_a_gap_in_the_stamps_is_followed_by_belt_travel():
         belt.advance(f / 30, up.speed_samples)
     assert len(tr.active) == 2 and all(len(t.obs) == 15 for t in tr.active)
     assert belt.speed_cm_s == pytest.approx(37.5)
+
+
+def box(cx, cy, w, h):
+    return Blob(cx, cy, w, h, 0.0, w * h, cx - w / 2 < 2 or cx + w / 2 > 638)
+
+
+def test_a_track_seen_whole_for_ten_frames_is_not_cut_in_two_later():
+    # A 64 x 30 px object at 15 px per frame; in frames 14..19 the splitter cuts it in two.
+    frames = []
+    for f in range(30):
+        x = 60 + 15 * f
+        if 14 <= f <= 19:
+            frames.append([box(x - 16, 240, 32, 30), box(x + 16, 240, 32, 30)])
+        else:
+            frames.append([box(x, 240, 64, 30)])
+    dets, finished, belt, _ = run(frames, speed=37.5)
+    assert len(finished) == 1 and finished[0].hits == 30
+    cut = [d for d in dets if 14 <= d["frame"] <= 19]
+    assert len(cut) == 6 and all(abs(d["cx"] - (60 + 15 * d["frame"])) < 1.5 for d in cut)
+    assert belt.speed_cm_s == pytest.approx(37.5, abs=0.5)
+
+
+def test_a_young_track_cut_in_two_is_the_splitter_s_call():
+    # Seen whole for 3 frames only: no history to overrule the splitter with.
+    frames = [[box(60 + 15 * f, 240, 64, 30)] for f in range(3)]
+    frames += [[box(60 + 15 * f - 16, 240, 32, 30), box(60 + 15 * f + 16, 240, 32, 30)]
+               for f in range(3, 20)]
+    _, finished, _, _ = run(frames, speed=37.5)
+    assert len(finished) == 2
+
+
+def test_two_tracks_that_entered_apart_stay_two_while_they_touch():
+    # Two 40 px objects 60 px apart along the belt; from frame 14 to 24 the detector sees one
+    # blob over both (touching, not split), longer than max_missed; then they part.
+    frames = []
+    for f in range(34):
+        a, b = 120 + 15 * f, 60 + 15 * f
+        if 14 <= f <= 24:
+            frames.append([box((a + b) / 2, 240, 100, 40)])
+        else:
+            frames.append([box(a, 240, 40, 40), box(b, 240, 40, 40)])
+    dets, finished, belt, _ = run(frames, speed=37.5)
+    assert len(finished) == 2 and all(s.hits == 34 for s in finished)
+    for s in finished:
+        own = sorted((d["frame"], d["cx"]) for d in dets if d["track"] == s.id)
+        start = own[0][1]
+        assert [f for f, _ in own] == list(range(34))
+        assert all(abs(cx - (start + 15 * f)) < 1.5 for f, cx in own)
+    assert belt.speed_cm_s == pytest.approx(37.5, abs=0.5)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -29,6 +29,9 @@ class Observation:
     t: float
     blob: Blob
     crop: np.ndarray | None = None
+    # Carried by belt travel, not seen on its own: the object lies inside a blob merged with a
+    # neighbour's (touching). Its blob is its last own one, moved; it gives no speed sample.
+    coasted: bool = False
 
 
 @dataclass
@@ -84,6 +87,14 @@ class Tracker:
     # pixel); further off, the speed estimate may be stale (the belt slowing while the object
     # is half out of view), so its own edge still in view places it.
     TRAVEL_HORIZON_S = 0.2
+    # Splits and merges judged over time (issue 9, item 5). A track seen whole as one blob for
+    # this many frames is one object: pieces of it in a later frame are put back together
+    # rather than starting a second track. Two tracks that entered apart and then lie in one
+    # blob (touching, not split) both go on by belt travel until they part.
+    SPLIT_MEMORY = 10
+    # Pieces rejoin, or a blob counts as a merge, when its area is the object's (the tracks')
+    # usual area within this factor: segmentation of one object varies by far less.
+    AREA_FACTOR = 1.35
 
     def __init__(
         self,
@@ -109,17 +120,31 @@ class Tracker:
     ) -> TrackUpdate:
         out = TrackUpdate()
         crops = crops if crops is not None else [None] * len(blobs)
+        pieces = self._rejoin(t, blobs)
+        if pieces:
+            blobs, crops, source = _joined(blobs, crops, pieces)
+        else:
+            source = [[j] for j in range(len(blobs))]
         matched = self._associate(t, blobs)
+        coasting = self._merged(t, blobs, matched)
         taken = set()
         owner: list[Track | None] = [None] * len(blobs)
         for track, j in matched:
             prev = track.last
-            obs = Observation(frame, t, blobs[j], crops[j])
+            if track.id in coasting:
+                obs = self._coasted(track, frame, t)
+            else:
+                obs = Observation(frame, t, blobs[j], crops[j])
             track.obs.append(obs)
             track.missed = 0
             taken.add(j)
             owner[j] = track
-            self._speed_sample(prev, obs, out.speed_samples)
+            if not (obs.coasted or prev.coasted):
+                self._speed_sample(prev, obs, out.speed_samples)
+        for track in self.active:
+            if track.id in coasting and track.last.frame != frame:
+                track.obs.append(self._coasted(track, frame, t))
+                track.missed = 0
         for j, blob in enumerate(blobs):
             if j not in taken:
                 track = Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
@@ -136,8 +161,92 @@ class Tracker:
                 still.append(track)
         self.active = still
         alive = {id(tr) for tr in still}
-        out.blob_tracks = [tr.id if tr is not None and id(tr) in alive else None for tr in owner]
+        ids = [tr.id if tr is not None and id(tr) in alive else None for tr in owner]
+        out.blob_tracks = [None] * sum(len(src) for src in source)
+        for j, src in enumerate(source):
+            for k in src:
+                out.blob_tracks[k] = ids[j]
         return out
+
+    # --- splits and merges over time -----------------------------------------------------------
+
+    def _established(self, track: Track) -> bool:
+        recent = track.obs[-self.SPLIT_MEMORY:]
+        return len(recent) == self.SPLIT_MEMORY and not any(o.blob.clipped for o in recent)
+
+    def _usual_area(self, track: Track) -> float:
+        own = [o.blob.area for o in track.obs[-2 * self.SPLIT_MEMORY:] if not o.coasted]
+        return float(np.median(own)) if own else track.last.blob.area
+
+    def _footprint(self, track: Track, t: float) -> np.ndarray:
+        """The track's last box moved by belt travel to t, grown a little (segmentation jitter)."""
+        b = track.last.blob
+        px, py = self._predict(track, t)
+        grow = 1.15
+        return cv2.boxPoints(((px + b.box_centre[0] - b.cx, py + b.box_centre[1] - b.cy),
+                              (b.w * grow + 4, b.h * grow + 4), b.angle))
+
+    def _nearest_track(self, t: float, blob: Blob) -> Track | None:
+        best: tuple[float, Track] | None = None
+        for track in self.active:
+            px, py = self._predict(track, t)
+            d = math.hypot(blob.cx - px, blob.cy - py)
+            if best is None or d < best[0]:
+                best = (d, track)
+        return None if best is None else best[1]
+
+    def _rejoin(self, t: float, blobs: list[Blob]) -> list[list[int]]:
+        """Groups of blobs that are pieces of one established track: each piece lies in the
+        track's footprint and nearer its prediction than any other track's, none is the whole
+        object by itself, and together they are its usual area."""
+        groups: list[list[int]] = []
+        used: set[int] = set()
+        for track in self.active:
+            if not self._established(track):
+                continue
+            box = self._footprint(track, t).reshape(-1, 1, 2)
+            inside = [j for j, b in enumerate(blobs) if j not in used
+                      and cv2.pointPolygonTest(box, (b.cx, b.cy), False) >= 0
+                      and self._nearest_track(t, b) is track]
+            if len(inside) < 2:
+                continue
+            usual = self._usual_area(track)
+            total = sum(blobs[j].area for j in inside)
+            if (usual / self.AREA_FACTOR <= total <= usual * self.AREA_FACTOR
+                    and max(blobs[j].area for j in inside) < usual / self.AREA_FACTOR):
+                groups.append(inside)
+                used.update(inside)
+        return groups
+
+    def _merged(self, t: float, blobs: list[Blob], matched: list[tuple[Track, int]]) -> set[int]:
+        """Ids of tracks to carry by belt travel this frame: established tracks left unmatched
+        whose prediction lies in a blob matched to another established track, where that blob
+        is about their usual areas together (touching neighbours seen as one blob)."""
+        seen = {track.id for track, _ in matched}
+        coasting: set[int] = set()
+        for owner, j in matched:
+            if not self._established(owner) and not owner.last.coasted:
+                continue
+            b = blobs[j]
+            contour = cv2.boxPoints((b.box_centre, (b.w + 4, b.h + 4), b.angle)).reshape(-1, 1, 2)
+            lost = [tr for tr in self.active if tr.id not in seen and tr is not owner
+                    and (self._established(tr) or tr.last.coasted)
+                    and cv2.pointPolygonTest(contour, self._predict(tr, t), False) >= 0]
+            if not lost:
+                continue
+            together = self._usual_area(owner) + sum(self._usual_area(tr) for tr in lost)
+            if together / self.AREA_FACTOR <= b.area <= together * self.AREA_FACTOR:
+                coasting.add(owner.id)
+                coasting.update(tr.id for tr in lost)
+        return coasting
+
+    def _coasted(self, track: Track, frame: int, t: float) -> Observation:
+        own = next((o for o in reversed(track.obs) if not o.coasted), track.last)
+        dx, dy = self.geom.shift_px(self.belt.travel(own.t, t))
+        b = own.blob
+        moved = replace(b, cx=b.cx + dx, cy=b.cy + dy, box_cx=b.box_centre[0] + dx,
+                        box_cy=b.box_centre[1] + dy)
+        return Observation(frame, t, moved, None, coasted=True)
 
     def flush(self) -> TrackUpdate:
         """End of stream: finish every track."""
@@ -310,3 +419,36 @@ def _evenly(items: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:
         return items
     idx = np.linspace(0, len(items) - 1, n).round().astype(int)
     return tuple(items[i] for i in idx)
+
+
+def _joined(blobs: list[Blob], crops: list[np.ndarray | None], groups: list[list[int]]
+            ) -> tuple[list[Blob], list[np.ndarray | None], list[list[int]]]:
+    """The frame's blobs with each group of pieces replaced by one blob around them all (its
+    crop dropped: no piece shows the whole object). Also, per new blob, its original indices."""
+    in_group = {j for g in groups for j in g}
+    out_b: list[Blob] = []
+    out_c: list[np.ndarray | None] = []
+    source: list[list[int]] = []
+    for j, (b, c) in enumerate(zip(blobs, crops, strict=True)):
+        if j not in in_group:
+            out_b.append(b)
+            out_c.append(c)
+            source.append([j])
+    for g in groups:
+        out_b.append(_union([blobs[j] for j in g]))
+        out_c.append(None)
+        source.append(list(g))
+    return out_b, out_c, source
+
+
+def _union(parts: list[Blob]) -> Blob:
+    pts = np.concatenate([cv2.boxPoints((p.box_centre, (p.w, p.h), p.angle)) for p in parts])
+    pts = pts.astype(np.float32)
+    (bx, by), (w, h), angle = cv2.minAreaRect(pts)
+    (cx, cy), _ = cv2.minEnclosingCircle(pts)
+    area = sum(p.area for p in parts)
+    colour = tuple(float(sum(p.colour[i] * p.area for p in parts) / max(area, 1e-9))
+                   for i in range(3))
+    return Blob(float(cx), float(cy), float(w), float(h), float(angle), float(area),
+                any(p.clipped for p in parts), float(bx), float(by),
+                (colour[0], colour[1], colour[2]))

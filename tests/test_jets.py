@@ -93,6 +93,44 @@ def test_no_pulse_while_the_belt_stands_then_on_time_after_it_restarts() -> None
     assert abs(fired[0].on_s - ideal) < 0.003
 
 
+def test_pulse_on_a_decelerating_belt_is_on_time() -> None:
+    # The belt slows from 50 cm/s at 100 cm/s^2 as the object nears the jet: a plan at the
+    # speed measured when committing (0.1 s ahead) would fire ~5 ms early.
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(0.5, 50.0, sched.tick)
+    v = 50.0
+    for _ in range(round(0.4 * FPS)):
+        v -= 100.0 / FPS
+        belt.t += 1 / FPS
+        belt.motion.advance(belt.t, [v + 50.0 / FPS] * 3)  # the frame's mean speed
+        sched.tick(belt.t)
+    belt.run(0.5, v, sched.tick)
+    assert len(fired) == 1
+    ideal = _true_crossing(belt.motion, 40.0, belt.t) - 0.010 - fired[0].ms / 2000
+    assert abs(fired[0].on_s - ideal) < 0.001, (fired[0].on_s, ideal)
+
+
+def test_a_belt_stopping_short_of_the_jet_is_not_fired_at() -> None:
+    # It stops 1 cm before the object's centre reaches the jet line: the arrival is unknown.
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    stop_cm = 40.0 - 1.0
+    decel = 50.0 ** 2 / 2 / 14.0  # from 50 cm/s to 0 over the last 14 cm
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run((stop_cm - 14.0) / 50.0, 50.0, sched.tick)
+    v = 50.0
+    while v > 0:
+        nv = max(v - decel / FPS, 0.0)
+        belt.t += 1 / FPS
+        belt.motion.advance(belt.t, [(v + nv) / 2] * 3)
+        sched.tick(belt.t)
+        v = nv
+    belt.run(2.0, 0.0, sched.tick)
+    assert fired == []
+
+
 def test_unmeasured_belt_is_not_fired_blind() -> None:
     belt = Belt(10.0)
     sched, fired = _schedule(belt)

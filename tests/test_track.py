@@ -151,3 +151,18 @@ def test_two_tracks_that_entered_apart_stay_two_while_they_touch():
         assert [f for f, _ in own] == list(range(34))
         assert all(abs(cx - (start + 15 * f)) < 1.5 for f, cx in own)
     assert belt.speed_cm_s == pytest.approx(37.5, abs=0.5)
+
+
+def test_two_pieces_that_entered_touching_are_not_carried_on_as_two():
+    # One object the splitter cut from the start (two touching 40 px halves), whole from frame
+    # 14: nothing says they are two objects, so the merged blob is not reported twice.
+    frames = []
+    for f in range(34):
+        x = 90 + 15 * f
+        if f >= 14:
+            frames.append([box(x, 240, 80, 40)])
+        else:
+            frames.append([box(x + 20, 240, 40, 40), box(x - 20, 240, 40, 40)])
+    dets, _, _, _ = run(frames, speed=37.5)
+    per_frame = [sum(1 for d in dets if d["frame"] == f) for f in range(18, 34)]
+    assert per_frame == [1] * 16

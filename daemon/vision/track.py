@@ -220,8 +220,9 @@ class Tracker:
 
     def _merged(self, t: float, blobs: list[Blob], matched: list[tuple[Track, int]]) -> set[int]:
         """Ids of tracks to carry by belt travel this frame: established tracks left unmatched
-        whose prediction lies in a blob matched to another established track, where that blob
-        is about their usual areas together (touching neighbours seen as one blob)."""
+        whose prediction lies in a blob matched to another established track, that were seen
+        apart from it (not two pieces of one object), where that blob is about their usual
+        areas together (touching neighbours seen as one blob)."""
         seen = {track.id for track, _ in matched}
         coasting: set[int] = set()
         for owner, j in matched:
@@ -231,7 +232,8 @@ class Tracker:
             contour = cv2.boxPoints((b.box_centre, (b.w + 4, b.h + 4), b.angle)).reshape(-1, 1, 2)
             lost = [tr for tr in self.active if tr.id not in seen and tr is not owner
                     and (self._established(tr) or tr.last.coasted)
-                    and cv2.pointPolygonTest(contour, self._predict(tr, t), False) >= 0]
+                    and cv2.pointPolygonTest(contour, self._predict(tr, t), False) >= 0
+                    and _were_apart(tr, owner, self.SPLIT_MEMORY * 2)]
             if not lost:
                 continue
             together = self._usual_area(owner) + sum(self._usual_area(tr) for tr in lost)
@@ -419,6 +421,21 @@ def _evenly(items: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:
         return items
     idx = np.linspace(0, len(items) - 1, n).round().astype(int)
     return tuple(items[i] for i in idx)
+
+
+def _were_apart(a: Track, b: Track, frames: int) -> bool:
+    """Seen in one frame with a gap between their boxes, in their last `frames` own views."""
+    theirs = {o.frame: o.blob for o in b.obs[-frames:] if not o.coasted}
+    for o in a.obs[-frames:]:
+        other = theirs.get(o.frame)
+        if other is None or o.coasted:
+            continue
+        # grown by 2 px: boxes closer than that touch (or are one object's pieces)
+        ra = (o.blob.box_centre, (o.blob.w + 2, o.blob.h + 2), o.blob.angle)
+        rb = (other.box_centre, (other.w + 2, other.h + 2), other.angle)
+        if cv2.rotatedRectangleIntersection(ra, rb)[0] == cv2.INTERSECT_NONE:
+            return True
+    return False
 
 
 def _joined(blobs: list[Blob], crops: list[np.ndarray | None], groups: list[list[int]]

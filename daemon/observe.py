@@ -157,6 +157,9 @@ class Observer:
         near = min(free, key=lambda p: self._distance(a, p.track), default=None)
         if near is not None and self._distance(a, near.track) <= self.cfg.tolerance * a.radius_cm:
             return near, False
+        across_gap = self._across_gap(a, free)
+        if across_gap is not None:
+            return across_gap, False
         if not self._due(a):
             return None, False
         moved = [
@@ -168,6 +171,28 @@ class Observer:
         if moved:
             return min(moved, key=lambda c: c[:2])[2], True
         return self._covering(a), False
+
+    def _guessed(self, a: TrackSummary) -> float:
+        """Belt travel since the object's mark that was extrapolated through a gap in the
+        measurements (both views empty): by that much its arrival is unknown."""
+        return self.belt.guessed_cm(a.mark_cm, self.belt.confirmed_odometer())
+
+    def _across_gap(self, a: TrackSummary, free: list[_Posterior]) -> _Posterior | None:
+        """After a gap in the measurements the odometer holds a guess: if the belt stood
+        meanwhile, the object shows up to the guessed travel later on the odometer than belt
+        travel puts it. The first posterior object in that window, in its lane and alike in
+        size, shape and colour, is it (objects are taken in belt order, so none is skipped)."""
+        guess = self._guessed(a)
+        if guess <= 0.0:
+            return None
+        tol = self.cfg.tolerance * a.radius_cm
+        window = []
+        for p in free:
+            along = p.track.mark_cm - self.distance_cm - a.mark_cm - self.offset_cm
+            if (-tol <= along <= guess + tol and abs(p.track.across_cm - a.across_cm) <= tol
+                    and self._look_gap(a, p.track) <= 1.0):
+                window.append((along, p))
+        return min(window, key=lambda c: c[0])[1] if window else None
 
     # A moved object keeps its size and its shape (a turn leaves both), within what segmenting
     # one object twice differs by: radius 35 %, elongation 40 %.
@@ -192,10 +217,12 @@ class Observer:
         return None
 
     def _due(self, a: TrackSummary) -> bool:
-        """The belt has, by measured travel, carried the object past the posterior view: the
-        strict match can no longer come, so a looser one may be taken, or none at all."""
+        """The belt has, by measured travel, carried the object past the posterior view (also if
+        it stood through a gap in the measurements): the strict match can no longer come, so a
+        looser one may be taken, or none at all."""
         along = self.belt.confirmed_odometer() - a.mark_cm - self.distance_cm - self.offset_cm
-        return along > self.posterior_half_view_cm + a.radius_cm + self.settle_cm
+        late = self._guessed(a)  # if the belt stood through a gap, it comes this much later
+        return along > self.posterior_half_view_cm + a.radius_cm + self.settle_cm + late
 
     def _unseen(self, a: TrackSummary) -> bool:
         """Some of its passage through the posterior view fell in a blind span: its absence

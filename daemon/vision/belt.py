@@ -79,6 +79,10 @@ class BeltMotion:
     NOISE_TOL = 4.0  # robust standard deviations of one sample
     FLOOR_CM_S = 0.5  # the least tolerance: sub-pixel noise on a stopped belt is no outlier
     MIN_FIT = 3  # ticks in the speed fit, at least
+    # Nothing measured for longer than this: the belt may have stopped (or sped up) unseen, so
+    # the travel extrapolated over it is a guess, recorded in `guessed` (a stop takes a belt
+    # drive longer than this to happen, so a shorter gap hides no stop).
+    GUESS_S = 0.5
 
     def __init__(self, nominal_cm_s: float, history_s: float = 600.0, fit_s: float = 0.3) -> None:
         self.speed_cm_s = nominal_cm_s
@@ -108,6 +112,9 @@ class BeltMotion:
         self._rejected_closed = 0
         self._rejected_open = 0
         self.measured_t: float | None = None  # last tick that had a measurement
+        # Odometer spans (cm) extrapolated through a gap in the measurements (GUESS_S or
+        # longer): their travel is a guess. Bounded: only recent spans can matter.
+        self.guessed: deque[tuple[float, float]] = deque(maxlen=64)
 
     @property
     def rejected(self) -> int:
@@ -198,6 +205,10 @@ class BeltMotion:
         if n >= 2:
             self._v[-1] = v
             self._odo[-1] = self._odo[-2] + v * (self._t[-1] - self._t[-2])
+        last = self.measured_t
+        if last is not None and n >= 2 and self._t[-2] - last >= self.GUESS_S:
+            # the travel between the last measured tick and this tick's segment was a guess
+            self.guessed.append((self.odometer(last), self._odo[-2]))
         self.measured_t = self._t[-1]
         self._anchor = (self._t[-1], self._odo[-1])
         self._fit(v)
@@ -301,6 +312,11 @@ class BeltMotion:
         """Travel up to the last tick backed by a measurement. Beyond it the belt may have stopped
         unseen, so a decision that needs travel to have happened uses this."""
         return 0.0 if self.measured_t is None else self.odometer(self.measured_t)
+
+    def guessed_cm(self, from_cm: float, to_cm: float) -> float:
+        """How much of the odometer between two readings was extrapolated through a gap in the
+        measurements (a guess that may be off by up to itself: the belt may have stood)."""
+        return sum(max(0.0, min(b, to_cm) - max(a, from_cm)) for a, b in self.guessed)
 
     def travel(self, t0: float, t1: float) -> float:
         return self.odometer(t1) - self.odometer(t0)

@@ -156,3 +156,27 @@ def test_pending_tracks_are_bounded_while_no_posterior_frame_comes():
     assert len(obs.pending) == MAX_PENDING
     assert [tr.id for tr in obs.drain_unlabelled()] == [1, 2, 3, 4, 5]
     assert obs.stats.blind == 5
+
+
+def test_an_object_between_the_views_through_an_unseen_stop_is_found_after_it():
+    # Both views empty for 6 s while the belt stood (2 s at speed, then stopped): the odometer
+    # went on at 50 cm/s, a guess. Once the belt is measured again, the object between the
+    # views is not called removed at once: it appears in the posterior view later on the
+    # odometer than belt travel put it, and is the one found there.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(summary(1, "anterior", 0.0, across=2.0))
+    _, t = drive(belt, obs, 1.0)  # measured: 50 cm
+    for _ in range(180):  # nothing measured for 6 s: extrapolated 300 cm, really ~0
+        t += 1 / 30
+        belt.advance(t, [])
+        assert obs.update(int(t * 30), t) == []
+    labels, t = drive(belt, obs, 0.2, t0=t)  # measured again, the object not yet in view
+    assert labels == []
+    # It crosses the posterior view centre after 40 cm more of real travel: on the odometer,
+    # ~300 cm (the guess) later than where the travel puts it.
+    guess = belt.guessed_cm(0.0, belt.confirmed_odometer())
+    assert guess > 250.0
+    obs.add_posterior(summary(2, "posterior", 90.0 + guess + 0.5, across=2.3))
+    labels, _ = drive(belt, obs, 0.5, t0=t)
+    assert [(e["track"], e["removed"], e["posterior_track"]) for e in labels] == [(1, False, 2)]

@@ -215,11 +215,12 @@ class BeltMotion:
 
     def _fit(self, last: float) -> None:
         """Speed and acceleration at the last knot: a parabola through the odometer over the
-        last fit_s (knots without a measurement lie on the prediction). Where it does not fit (its
-        residual well above the usual, so the belt changed course inside the window: a ramp
-        began or ended) the window halves, down to the last segment alone. The acceleration is
-        kept only where it stands out of the fit's own noise (twice its standard error);
-        otherwise a straight line: a steady belt's speed is not bent by noise."""
+        last fit_s (knots without a measurement lie on the prediction). Where it does not fit
+        (its residual well above the usual, so the belt changed course inside the window: a
+        ramp began or ended) the window shrinks tick by tick, down to the last segment alone.
+        The acceleration is kept only where it stands out of the fit's own noise (twice its
+        standard error); otherwise a straight line: a steady belt's speed is not bent by
+        noise."""
         n = 1
         start = self._t[-1] - self._fit_s
         while n < len(self._t) and (self._t[-n - 1] >= start or n <= self.MIN_FIT):
@@ -246,7 +247,7 @@ class BeltMotion:
                     self.speed_cm_s, self.accel_cm_s2 = float(coef[1]), a
                     self._reach_s = float(-tau[0])
                 return
-            n = n // 2
+            n -= 1
         self.speed_cm_s, self.accel_cm_s2, self._reach_s = last, 0.0, 0.0
 
     # --- reading -----------------------------------------------------------------------------

@@ -87,6 +87,7 @@ class BeltMotion:
     def __init__(self, nominal_cm_s: float, history_s: float = 600.0, fit_s: float = 0.3) -> None:
         self.speed_cm_s = nominal_cm_s
         self.accel_cm_s2 = 0.0
+        self._nominal = nominal_cm_s
         self._t: list[float] = []
         self._odo: list[float] = []
         self._v: list[float | None] = []  # measured velocity of the segment ending at each knot
@@ -154,15 +155,18 @@ class BeltMotion:
             self._open += samples_cm_s
             self._measure()
 
-    def _tolerance(self, scale: float) -> float:
-        # Until the noise is known (a few ticks), as loose as the speed: a wrong start is worse.
-        noise = self._noise if len(self._residuals) >= 10 else abs(scale) / self.NOISE_TOL
-        return max(self.REL_TOL * abs(scale), self.NOISE_TOL * noise, self.FLOOR_CM_S)
+    def _tolerance(self, speed: float) -> float:
+        # Scaled by the predicted (or the belt's nominal) speed, never by the samples: an
+        # outlier would widen it for itself. The nominal keeps a drive's start from standstill
+        # within it. Until the noise is known (10 residuals), the share of the speed alone.
+        noise = self._noise if len(self._residuals) >= 10 else 0.0
+        scale = max(abs(speed), abs(self._nominal))
+        return max(self.REL_TOL * scale, self.NOISE_TOL * noise, self.FLOOR_CM_S)
 
     def _measure(self) -> None:
         s, p = self._open, self._prior
         m = statistics.median(s)
-        tol = self._tolerance(max(abs(p), abs(m)))
+        tol = self._tolerance(p)
         near = [x for x in s if abs(x - p) <= tol]  # as predicted
         moved = [x for x in s if abs(x - m) <= tol and abs(x - p) > tol]  # alike, otherwise
         held = self._held
@@ -174,10 +178,11 @@ class BeltMotion:
             v: float | None = statistics.fmean(moved)
         elif near and (len(moved) < 3 or len(near) >= len(moved)):
             v = statistics.fmean(near)
-        elif held is not None and (m - p) * held[1] > 0:
-            # Two ticks in a row off the prediction the same way: the belt changed speed (a
-            # jostle, a merge or a split is a one-off jump). The held tick is integrated at its
-            # sample.
+        elif held is not None and (m - p) * held[1] > 0 and abs(m) < abs(p):
+            # Two ticks in a row off the prediction the same way, slower: the belt stopped or
+            # slowed hard (a jostle, a merge or a split is a one-off jump). The held tick is
+            # integrated at its sample. A drive does not jump faster (it ramps, within the
+            # tolerance), so a lone object seen faster than that is not the belt.
             v, use_held = statistics.fmean(moved or s), True
         else:
             v = None  # off the prediction, and not by most: wait for the next tick

@@ -94,3 +94,23 @@ def test_score_prints_ece_and_draws_the_reliability_diagram(recorded, sim_minute
     out = capsys.readouterr().out
     assert rc == 0 and "against the task: ECE" in out and "against the worker: ECE" in out
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_study_predictions_are_judged_where_they_fall_in_time() -> None:
+    from daemon.events import judge_stream
+    from daemon.learn.study import with_predictions
+
+    replay = [
+        {"type": "prediction", "track": 1, "frame": 60, "t": 2.0, "p_remove": 0.1, "model": 1},
+        {"type": "label", "track": 1, "removed": True, "frame": 150, "t": 5.0},
+        {"type": "label", "track": 2, "removed": False, "frame": 180, "t": 6.0},
+    ]
+    study = [
+        {"type": "prediction", "track": 1, "frame": 60, "t": 2.0, "p_remove": 0.9, "model": 2},
+        {"type": "prediction", "track": 2, "frame": 180, "t": 6.0, "p_remove": 0.2, "model": 2},
+    ]
+    judged, _ = judge_stream(with_predictions(replay, study))
+    # The study's own predictions judge both labels, the one at the label's instant included;
+    # the replay's prediction is gone.
+    assert judged[1] is not None and judged[1]["p_remove"] == 0.9
+    assert judged[2] is not None and judged[2]["p_remove"] == 0.2

@@ -158,9 +158,12 @@ def _run(rec: Recording, cfg: LearnConfig, state_dir: Path) -> StudyResult:
 
 def with_predictions(events: list[dict[str, Any]],
                      predictions: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """A replay's events with its prediction events replaced by the study's. Scoring goes by
-    each prediction's time, not its place in the stream."""
-    return [e for e in events if e.get("type") != "prediction"] + predictions
+    """A replay's events with its prediction events replaced by the study's, in time order (a
+    prediction before a label of the same instant): the ledger that scoring runs the stream
+    through (daemon.events.judge_stream) goes by place in the stream, so predictions appended
+    at the end would leave every label unpredicted."""
+    merged = [e for e in events if e.get("type") != "prediction"] + predictions
+    return sorted(merged, key=lambda e: (float(e.get("t", 0.0)), e.get("type") != "prediction"))
 
 
 def describe(cfg: LearnConfig, recorded: dict[str, Any]) -> str:

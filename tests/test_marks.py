@@ -53,6 +53,25 @@ def test_marks_that_come_round_again_are_found_and_produce_is_not():
     assert not belt.is_mark(other)
 
 
+def test_produce_alike_to_what_lay_there_one_loop_earlier_is_not_a_mark():
+    """Once two loops are remembered, a mark must have been there on both: an apple that
+    happens to lie where a look-alike apple lay one loop ago (common on a belt of one kind)
+    is still an object."""
+    rng = np.random.default_rng(3)
+    belt = BeltMarks(VIEW)
+    marks = _marks(rng, 12)
+    for loop in range(3):
+        for sig in sorted((_jitter(rng, m, loop * LOOP) for m in marks),
+                          key=lambda sig: sig.belt_cm):
+            belt.add(sig)
+    assert belt.loop_cm is not None
+    apple = _produce(rng, 3 * LOOP + 100.0)
+    belt.add(apple)
+    twin = _jitter(rng, apple, LOOP)  # alike, one loop on: chance, not the belt
+    assert not belt.is_mark(twin)
+    assert belt.is_mark(_jitter(rng, marks[0], 3 * LOOP))  # a mark is there every loop
+
+
 def test_an_unmarked_belt_never_finds_a_loop():
     # Two hours of one kind of produce, a fruit every 42 cm on average.
     rng = np.random.default_rng(2)

@@ -100,17 +100,24 @@ class BeltMarks:
         return max(MIN_TOLERANCE_CM, LOOP_TOLERANCE * travel_cm)
 
     def is_mark(self, sig: Signature) -> bool:
-        """Whether this track is something seen one or two loops ago at this belt position."""
+        """Whether this track is something seen a loop ago at this belt position and, once the
+        memory reaches two loops back, two loops ago as well: produce alike by chance to what
+        lay there one loop earlier is common on a belt of one kind (a few per cent of objects
+        on our busy clips); alike to both passes it is not, while a mark is there every loop."""
         loop = self.stats.loop_cm
         if loop is None:
             return False
+        seen = {1: False, 2: False}
         for old in self._seen:
             travel = sig.belt_cm - old.belt_cm
             for k in (1, 2):
                 on_loop = abs(travel - k * loop) <= k * self.stats.match_cm
                 if on_loop and sig.alike(old, SHAPE_SLACK):
-                    return True
-        return False
+                    seen[k] = True
+        reach = sig.belt_cm - self._seen[0].belt_cm if self._seen else 0.0
+        if reach >= 2 * loop + 2 * self.stats.match_cm:
+            return seen[1] and seen[2]
+        return seen[1]
 
     def add(self, sig: Signature) -> None:
         """Take in a finished track (a mark's too: the memory stays fresh)."""

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -118,3 +119,46 @@ def test_an_object_coming_into_view_as_a_sliver_is_kept():
     warm(det, bg)
     (b,) = det.detect(disc(bg, -68, 240, 80))  # a 12 px sliver of a large part
     assert b.clipped
+
+
+def test_a_darker_object_of_the_belts_own_hue_is_found_though_mog2_calls_it_shadow():
+    # MOG2 calls a pixel darker than its background at the same chromaticity a shadow; a grey
+    # disc at 0.7 of a grey belt's brightness is that, with nothing beside it to cast it.
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    bg = belt(level=150)
+    warm(det, bg)
+    blobs = det.detect(disc(bg, 300, 240, 40, colour=(105, 105, 105)))
+    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(300, 240)]
+    assert det.stats.lone_shadows == 1
+
+
+def test_a_cast_shadow_beside_its_object_is_not_an_object():
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    bg = belt(level=150)
+    warm(det, bg)
+    shadowed = disc(bg, 318, 252, 40, colour=(105, 105, 105))  # offset: the light is up-left
+    blobs = det.detect(disc(shadowed, 300, 240, 40))
+    assert len(blobs) == 1
+    assert abs(blobs[0].cx - 300) <= 3 and abs(blobs[0].cy - 240) <= 3
+    assert det.stats.lone_shadows == 0
+
+
+def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_belt_is():
+    # A splice across the belt (travel along x, so across is a column band), lighter than the
+    # belt; MOG2 sees such a band in pieces on a grainy belt. A piece of it shares its colour
+    # with the rest of the band across the belt; a disc shares nothing with the belt beside it.
+    det = Detector(DetectConfig(), (640, 480), None, PPC, "+x")
+    bg = belt()
+    warm(det, bg)
+    frame = disc(bg, 500, 240, 40)
+    frame[:, 200:236] = 130
+    det.detect(frame, learn=False)
+    # What MOG2 saw of this frame: one piece of the band and the disc (the detector's image is
+    # half size; the belt model's grid is every other pixel of it).
+    seen = np.zeros((240, 320), np.uint8)
+    seen[50:90, 100:118] = 1
+    cv2.circle(seen, (250, 120), 20, 1, -1)
+    assert det._grid_fg is not None
+    det._grid_fg = det.belt.coarse(seen) > 0
+    assert det._in_band(seen[50:90, 100:118], 100, 50)
+    assert not det._in_band(seen[100:141, 230:271], 230, 100)

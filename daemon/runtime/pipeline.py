@@ -58,7 +58,7 @@ def build_camera(
     two-camera pipeline and for `vegbot detect`."""
     w, h = size
     geom = BeltFrame(direction, px_per_cm, w, h)
-    detector = Detector(detect, (w, h), roi, px_per_cm)
+    detector = Detector(detect, (w, h), roi, px_per_cm, direction)
     tracker = Tracker(name, track, geom, belt, ids, keep_crops)
     return Camera(geom, detector, tracker, MarkFilter(geom, belt))
 

@@ -43,6 +43,12 @@ class BeltModel:
         h, w = self.shape
         return np.ascontiguousarray(image[: 2 * h : 2, : 2 * w : 2])
 
+    def difference(self, coarse: np.ndarray) -> np.ndarray:
+        """Each grid pixel's BGR minus the belt's mean there (float32 h x w x 3)."""
+        if self.mean is None:
+            return np.zeros((*self.shape, 3), np.float32)
+        return np.asarray(cv2.subtract(coarse.astype(np.float32), self.mean), np.float32)
+
     def distance(self, coarse: np.ndarray) -> np.ndarray:
         """BGR distance of each grid pixel from the belt's mean there (float32 h x w)."""
         if self.mean is None:

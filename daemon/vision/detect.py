@@ -21,6 +21,16 @@ from daemon.vision.split import split_blob
 # at those pixels (seams, stains and grain travelling with the belt are that spread).
 MIN_CONTRAST = 18.0
 MIN_CONTRAST_SPREADS = 3.0
+# A blob is a piece of a band across the belt (a splice, a seam, a painted stripe) when the rest
+# of the belt across from it, outside any foreground, carries at least this share of the blob's
+# own difference from the belt (both taken relative to the belt just before and after it along
+# the travel, which cancels broad mottling). An object shares its line only with belt.
+BAND_SHARE = 0.5
+# A cast shadow touches the object that casts it: MOG2's shadow with certain foreground this
+# near is taken to be one (a hand's or a fruit's); farther away it is not.
+SHADOW_REACH_CM = 1.0
+# The rest of the line must be this share of the belt's width at least, or it says nothing.
+BAND_MIN_REST = 0.25
 
 
 @dataclass(frozen=True)
@@ -60,7 +70,9 @@ class DetectStats:
     blobs: int = 0
     faint: int = 0  # blobs dropped as no more than the belt's own marks (stains, seams, grain)
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
+    bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
     splits: int = 0  # extra objects found by splitting touching blobs
+    lone_shadows: int = 0  # regions MOG2 called shadow with nothing beside them to cast them
 
 
 class Detector:
@@ -70,8 +82,12 @@ class Detector:
         size: tuple[int, int],
         roi: tuple[Point, ...] | None,
         px_per_cm: float,
+        direction: str = "+x",
     ) -> None:
         self.cfg = cfg
+        # The belt model's grid axis along which a line across the belt runs: a belt that travels
+        # along x is crossed by the grid's columns (axis 0), one along y by its rows (axis 1).
+        self._across = 0 if direction.endswith("x") else 1
         self.width, self.height = size
         self.scale = cfg.scale
         self.small_size = (
@@ -94,7 +110,12 @@ class Detector:
         self._exposure = ExposureGain()
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
+        reach = int(round(2 * SHADOW_REACH_CM * px_per_cm * self._sx)) | 1
+        self._near = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (reach, reach))
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
+        self._diff: np.ndarray | None = None  # frame minus belt mean on the grid, BGR float32
+        self._grid_fg: np.ndarray | None = None  # foreground or outside the ROI, on the grid
+        self._grid_roi = self.belt.coarse(self.roi_mask) > 0
         self._spread: np.ndarray = self._dist
         self.stats = DetectStats()
 
@@ -139,11 +160,46 @@ class Detector:
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
+            self._diff = self.belt.difference(coarse)
+            self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
         blobs = self._blobs(mask, small, ready)
+        if ready:
+            lone = self._lone_shadows(fg, mask)
+            if lone is not None:
+                blobs += self._blobs(lone, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
             self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
+
+    def _lone_shadows(self, fg: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+        """What MOG2 called shadow with nothing beside it to cast it, filled, as a foreground mask
+        (None if there is none). MOG2 calls a pixel shadow when it is darker than its background
+        at the same chromaticity; a light ginger on a light belt, a dark plum on a purple one are
+        that too. A cast shadow lies against the object that casts it (within SHADOW_REACH_CM);
+        a region with no certain foreground that near is an object of the belt's own hue, and
+        is judged like any other blob (the thin and contrast tests)."""
+        shadow = cv2.inRange(fg, 100, 160)  # MOG2 marks shadow 127
+        shadow = cv2.bitwise_and(shadow, self.roi_mask)
+        if self._open is not None:
+            shadow = cv2.morphologyEx(shadow, cv2.MORPH_OPEN, self._open)
+        if self._close is not None:
+            shadow = cv2.morphologyEx(shadow, cv2.MORPH_CLOSE, self._close)
+        contours, _ = cv2.findContours(shadow, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return None
+        near = cv2.dilate(mask, self._near) if mask.any() else mask
+        out = np.zeros_like(shadow)
+        for c in contours:
+            if cv2.contourArea(c) < self.min_area_small:
+                continue
+            one = np.zeros_like(shadow)
+            cv2.drawContours(one, [c], -1, 255, -1)
+            if cv2.countNonZero(cv2.bitwise_and(one, near)):
+                continue
+            out = cv2.bitwise_or(out, one)
+            self.stats.lone_shadows += 1
+        return out if out.any() else None
 
     def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
         """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""
@@ -154,6 +210,47 @@ class Detector:
         d = float(np.median(self._dist[gy, gx]))
         spread = float(np.median(self._spread[gy, gx]))
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
+
+    def _in_band(self, part: np.ndarray, x: int, y: int) -> bool:
+        """Whether a blob is a piece of a band across the belt: see BAND_SHARE. MOG2 sees a
+        splice or a stripe in pieces; each piece alone looks like a flat object, but no object
+        lies on the belt all the way across with the same colour."""
+        return self._band_share(part, x, y) >= BAND_SHARE
+
+    def _band_share(self, part: np.ndarray, x: int, y: int) -> float:
+        """The share of a blob's difference from the belt that the rest of its lines across the
+        belt carry too (0 where that cannot be told)."""
+        if self._diff is None or self._grid_fg is None:
+            return 0.0
+        ys, xs = np.nonzero(part)
+        gy, gx = (ys + y) // 2, (xs + x) // 2
+        along = gx if self._across == 0 else gy  # grid lines (columns or rows) the blob spans
+        lo, hi = int(along.min()), int(along.max()) + 1
+        n_lines = self._diff.shape[1 - self._across]
+        span = hi - lo
+        before = slice(max(0, lo - 2 * span), max(0, lo - span))
+        after = slice(min(n_lines, hi + span), min(n_lines, hi + 2 * span))
+
+        all_diff, all_fg = self._diff, self._grid_fg
+
+        def lines(sl: slice) -> tuple[np.ndarray, np.ndarray]:
+            if self._across == 0:
+                return all_diff[:, sl], ~all_fg[:, sl]
+            return all_diff[sl], ~all_fg[sl]
+
+        ref_parts = [lines(sl) for sl in (before, after) if sl.stop > sl.start]
+        ref_n = sum(int(free.sum()) for _, free in ref_parts)
+        if ref_n == 0:
+            return 0.0
+        ref = sum(d[free].sum(axis=0) for d, free in ref_parts) / ref_n
+        diff, free = lines(slice(lo, hi))
+        width = int(self._grid_roi.sum(axis=self._across).max())
+        if free.sum() < BAND_MIN_REST * width * span:
+            return 0.0
+        rest = diff[free].mean(axis=0) - ref
+        own = self._diff[gy, gx].mean(axis=0) - ref
+        power = float(own @ own)
+        return float(rest @ own) / power if power > 0 else 0.0
 
     def _thin(self, piece: np.ndarray) -> bool:
         """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
@@ -181,6 +278,9 @@ class Detector:
                 continue
             if ready and not self._stands_out(piece, x, y):
                 self.stats.faint += 1
+                continue
+            if ready and self._in_band(piece, x, y):
+                self.stats.bands += 1
                 continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):
                 blob = self._blob(part, x, y, small[y : y + h, x : x + w])

@@ -121,28 +121,6 @@ def test_an_object_coming_into_view_as_a_sliver_is_kept():
     assert b.clipped
 
 
-def test_a_darker_object_of_the_belts_own_hue_is_found_though_mog2_calls_it_shadow():
-    # MOG2 calls a pixel darker than its background at the same chromaticity a shadow; a grey
-    # disc at 0.7 of a grey belt's brightness is that, with nothing beside it to cast it.
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
-    bg = belt(level=150)
-    warm(det, bg)
-    blobs = det.detect(disc(bg, 300, 240, 40, colour=(105, 105, 105)))
-    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(300, 240)]
-    assert det.stats.lone_shadows == 1
-
-
-def test_a_cast_shadow_beside_its_object_is_not_an_object():
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
-    bg = belt(level=150)
-    warm(det, bg)
-    shadowed = disc(bg, 318, 252, 40, colour=(105, 105, 105))  # offset: the light is up-left
-    blobs = det.detect(disc(shadowed, 300, 240, 40))
-    assert len(blobs) == 1
-    assert abs(blobs[0].cx - 300) <= 3 and abs(blobs[0].cy - 240) <= 3
-    assert det.stats.lone_shadows == 0
-
-
 def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_belt_is():
     # A splice across the belt (travel along x, so across is a column band), lighter than the
     # belt; MOG2 sees such a band in pieces on a grainy belt. A piece of it shares its colour

@@ -26,9 +26,6 @@ MIN_CONTRAST_SPREADS = 3.0
 # own difference from the belt (both taken relative to the belt just before and after it along
 # the travel, which cancels broad mottling). An object shares its line only with belt.
 BAND_SHARE = 0.5
-# A cast shadow touches the object that casts it: MOG2's shadow with certain foreground this
-# near is taken to be one (a hand's or a fruit's); farther away it is not.
-SHADOW_REACH_CM = 1.0
 # The rest of the line must be this share of the belt's width at least, or it says nothing.
 BAND_MIN_REST = 0.25
 
@@ -72,7 +69,6 @@ class DetectStats:
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
     bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
     splits: int = 0  # extra objects found by splitting touching blobs
-    lone_shadows: int = 0  # regions MOG2 called shadow with nothing beside them to cast them
 
 
 class Detector:
@@ -110,8 +106,6 @@ class Detector:
         self._exposure = ExposureGain()
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
-        reach = int(round(2 * SHADOW_REACH_CM * px_per_cm * self._sx)) | 1
-        self._near = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (reach, reach))
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
         self._diff: np.ndarray | None = None  # frame minus belt mean on the grid, BGR float32
         self._grid_fg: np.ndarray | None = None  # foreground or outside the ROI, on the grid
@@ -163,43 +157,10 @@ class Detector:
             self._diff = self.belt.difference(coarse)
             self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
         blobs = self._blobs(mask, small, ready)
-        if ready:
-            lone = self._lone_shadows(fg, mask)
-            if lone is not None:
-                blobs += self._blobs(lone, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
             self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
-
-    def _lone_shadows(self, fg: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
-        """What MOG2 called shadow with nothing beside it to cast it, filled, as a foreground mask
-        (None if there is none). MOG2 calls a pixel shadow when it is darker than its background
-        at the same chromaticity; a light ginger on a light belt, a dark plum on a purple one are
-        that too. A cast shadow lies against the object that casts it (within SHADOW_REACH_CM);
-        a region with no certain foreground that near is an object of the belt's own hue, and
-        is judged like any other blob (the thin and contrast tests)."""
-        shadow = cv2.inRange(fg, 100, 160)  # MOG2 marks shadow 127
-        shadow = cv2.bitwise_and(shadow, self.roi_mask)
-        if self._open is not None:
-            shadow = cv2.morphologyEx(shadow, cv2.MORPH_OPEN, self._open)
-        if self._close is not None:
-            shadow = cv2.morphologyEx(shadow, cv2.MORPH_CLOSE, self._close)
-        contours, _ = cv2.findContours(shadow, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        if not contours:
-            return None
-        near = cv2.dilate(mask, self._near) if mask.any() else mask
-        out = np.zeros_like(shadow)
-        for c in contours:
-            if cv2.contourArea(c) < self.min_area_small:
-                continue
-            one = np.zeros_like(shadow)
-            cv2.drawContours(one, [c], -1, 255, -1)
-            if cv2.countNonZero(cv2.bitwise_and(one, near)):
-                continue
-            out = cv2.bitwise_or(out, one)
-            self.stats.lone_shadows += 1
-        return out if out.any() else None
 
     def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
         """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""

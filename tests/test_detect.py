@@ -136,7 +136,6 @@ def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_be
     seen = np.zeros((240, 320), np.uint8)
     seen[50:90, 100:118] = 1
     cv2.circle(seen, (250, 120), 20, 1, -1)
-    assert det._grid_fg is not None
-    det._grid_fg = det.belt.coarse(seen) > 0
+    det._grid_fg, det._line_sums = det.belt.coarse(seen) > 0, None
     assert det._in_band(seen[50:90, 100:118], 100, 50)
     assert not det._in_band(seen[100:141, 230:271], 230, 100)

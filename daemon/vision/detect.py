@@ -107,9 +107,15 @@ class Detector:
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
-        self._diff: np.ndarray | None = None  # frame minus belt mean on the grid, BGR float32
-        self._grid_fg: np.ndarray | None = None  # foreground or outside the ROI, on the grid
+        # For the band test, made from this frame only when a blob gets that far: the frame on
+        # the grid and its foreground mask; the grid frame minus the belt mean (BGR float32);
+        # foreground or outside the ROI, on the grid.
+        self._frame: tuple[np.ndarray, np.ndarray] | None = None
+        self._diff: np.ndarray | None = None
+        self._grid_fg: np.ndarray | None = None
+        self._line_sums: tuple[np.ndarray, np.ndarray] | None = None
         self._grid_roi = self.belt.coarse(self.roi_mask) > 0
+        self._belt_width = int(self._grid_roi.sum(axis=self._across).max())  # grid pixels
         self._spread: np.ndarray = self._dist
         self.stats = DetectStats()
 
@@ -154,8 +160,8 @@ class Detector:
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
-            self._diff = self.belt.difference(coarse)
-            self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
+        self._frame = (coarse, mask) if ready else None
+        self._diff = self._grid_fg = self._line_sums = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
@@ -181,34 +187,44 @@ class Detector:
     def _band_share(self, part: np.ndarray, x: int, y: int) -> float:
         """The share of a blob's difference from the belt that the rest of its lines across the
         belt carry too (0 where that cannot be told)."""
-        if self._diff is None or self._grid_fg is None:
+        if self._frame is None:
             return 0.0
+        coarse, mask = self._frame
+        if self._diff is None:
+            self._diff = self.belt.difference(coarse)
+        if self._grid_fg is None:
+            self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
+        if self._line_sums is None:
+            # Per line across the belt, running totals (from the first line) of the difference
+            # and the count of free belt pixels: any run of lines is then two subtractions.
+            free = ~self._grid_fg
+            sums = (self._diff * free[..., None]).sum(axis=self._across)
+            counts = free.sum(axis=self._across).astype(np.float64)
+            zero = np.zeros((1, 3))
+            self._line_sums = (
+                np.concatenate([zero, np.cumsum(sums, axis=0)]),
+                np.concatenate([[0.0], np.cumsum(counts)]),
+            )
+        cum_sum, cum_n = self._line_sums
         ys, xs = np.nonzero(part)
         gy, gx = (ys + y) // 2, (xs + x) // 2
         along = gx if self._across == 0 else gy  # grid lines (columns or rows) the blob spans
         lo, hi = int(along.min()), int(along.max()) + 1
-        n_lines = self._diff.shape[1 - self._across]
+        n_lines = len(cum_n) - 1
         span = hi - lo
-        before = slice(max(0, lo - 2 * span), max(0, lo - span))
-        after = slice(min(n_lines, hi + span), min(n_lines, hi + 2 * span))
-
-        all_diff, all_fg = self._diff, self._grid_fg
-
-        def lines(sl: slice) -> tuple[np.ndarray, np.ndarray]:
-            if self._across == 0:
-                return all_diff[:, sl], ~all_fg[:, sl]
-            return all_diff[sl], ~all_fg[sl]
-
-        ref_parts = [lines(sl) for sl in (before, after) if sl.stop > sl.start]
-        ref_n = sum(int(free.sum()) for _, free in ref_parts)
+        # The reference: one blob length of lines each side, a blob length away.
+        runs = [
+            (max(0, lo - 2 * span), max(0, lo - span)),
+            (min(n_lines, hi + span), min(n_lines, hi + 2 * span)),
+        ]
+        ref_n = sum(cum_n[b] - cum_n[a] for a, b in runs)
         if ref_n == 0:
             return 0.0
-        ref = sum(d[free].sum(axis=0) for d, free in ref_parts) / ref_n
-        diff, free = lines(slice(lo, hi))
-        width = int(self._grid_roi.sum(axis=self._across).max())
-        if free.sum() < BAND_MIN_REST * width * span:
+        ref = sum(cum_sum[b] - cum_sum[a] for a, b in runs) / ref_n
+        rest_n = cum_n[hi] - cum_n[lo]
+        if rest_n < BAND_MIN_REST * self._belt_width * span:
             return 0.0
-        rest = diff[free].mean(axis=0) - ref
+        rest = (cum_sum[hi] - cum_sum[lo]) / rest_n - ref
         own = self._diff[gy, gx].mean(axis=0) - ref
         power = float(own @ own)
         return float(rest @ own) / power if power > 0 else 0.0

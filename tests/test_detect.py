@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -118,3 +119,23 @@ def test_an_object_coming_into_view_as_a_sliver_is_kept():
     warm(det, bg)
     (b,) = det.detect(disc(bg, -68, 240, 80))  # a 12 px sliver of a large part
     assert b.clipped
+
+
+def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_belt_is():
+    # A splice across the belt (travel along x, so across is a column band), lighter than the
+    # belt; MOG2 sees such a band in pieces on a grainy belt. A piece of it shares its colour
+    # with the rest of the band across the belt; a disc shares nothing with the belt beside it.
+    det = Detector(DetectConfig(), (640, 480), None, PPC, "+x")
+    bg = belt()
+    warm(det, bg)
+    frame = disc(bg, 500, 240, 40)
+    frame[:, 200:236] = 130
+    det.detect(frame, learn=False)
+    # What MOG2 saw of this frame: one piece of the band and the disc (the detector's image is
+    # half size; the belt model's grid is every other pixel of it).
+    seen = np.zeros((240, 320), np.uint8)
+    seen[50:90, 100:118] = 1
+    cv2.circle(seen, (250, 120), 20, 1, -1)
+    det._grid_fg, det._line_sums = det.belt.coarse(seen) > 0, None
+    assert det._in_band(seen[50:90, 100:118], 100, 50)
+    assert not det._in_band(seen[100:141, 230:271], 230, 100)

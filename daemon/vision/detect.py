@@ -21,6 +21,13 @@ from daemon.vision.split import split_blob
 # at those pixels (seams, stains and grain travelling with the belt are that spread).
 MIN_CONTRAST = 18.0
 MIN_CONTRAST_SPREADS = 3.0
+# A blob is a piece of a band across the belt (a splice, a seam, a painted stripe) when the rest
+# of the belt across from it, outside any foreground, carries at least this share of the blob's
+# own difference from the belt (both taken relative to the belt just before and after it along
+# the travel, which cancels broad mottling). An object shares its line only with belt.
+BAND_SHARE = 0.5
+# The rest of the line must be this share of the belt's width at least, or it says nothing.
+BAND_MIN_REST = 0.25
 
 
 @dataclass(frozen=True)
@@ -60,6 +67,7 @@ class DetectStats:
     blobs: int = 0
     faint: int = 0  # blobs dropped as no more than the belt's own marks (stains, seams, grain)
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
+    bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
@@ -70,8 +78,12 @@ class Detector:
         size: tuple[int, int],
         roi: tuple[Point, ...] | None,
         px_per_cm: float,
+        direction: str = "+x",
     ) -> None:
         self.cfg = cfg
+        # The belt model's grid axis along which a line across the belt runs: a belt that travels
+        # along x is crossed by the grid's columns (axis 0), one along y by its rows (axis 1).
+        self._across = 0 if direction.endswith("x") else 1
         self.width, self.height = size
         self.scale = cfg.scale
         self.small_size = (
@@ -95,6 +107,15 @@ class Detector:
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
+        # For the band test, made from this frame only when a blob gets that far: the frame on
+        # the grid and its foreground mask; the grid frame minus the belt mean (BGR float32);
+        # foreground or outside the ROI, on the grid.
+        self._frame: tuple[np.ndarray, np.ndarray] | None = None
+        self._diff: np.ndarray | None = None
+        self._grid_fg: np.ndarray | None = None
+        self._line_sums: tuple[np.ndarray, np.ndarray] | None = None
+        self._grid_roi = self.belt.coarse(self.roi_mask) > 0
+        self._belt_width = int(self._grid_roi.sum(axis=self._across).max())  # grid pixels
         self._spread: np.ndarray = self._dist
         self.stats = DetectStats()
 
@@ -139,6 +160,8 @@ class Detector:
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
+        self._frame = (coarse, mask) if ready else None
+        self._diff = self._grid_fg = self._line_sums = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
@@ -154,6 +177,57 @@ class Detector:
         d = float(np.median(self._dist[gy, gx]))
         spread = float(np.median(self._spread[gy, gx]))
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
+
+    def _in_band(self, part: np.ndarray, x: int, y: int) -> bool:
+        """Whether a blob is a piece of a band across the belt: see BAND_SHARE. MOG2 sees a
+        splice or a stripe in pieces; each piece alone looks like a flat object, but no object
+        lies on the belt all the way across with the same colour."""
+        return self._band_share(part, x, y) >= BAND_SHARE
+
+    def _band_share(self, part: np.ndarray, x: int, y: int) -> float:
+        """The share of a blob's difference from the belt that the rest of its lines across the
+        belt carry too (0 where that cannot be told)."""
+        if self._frame is None:
+            return 0.0
+        coarse, mask = self._frame
+        if self._diff is None:
+            self._diff = self.belt.difference(coarse)
+        if self._grid_fg is None:
+            self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
+        if self._line_sums is None:
+            # Per line across the belt, running totals (from the first line) of the difference
+            # and the count of free belt pixels: any run of lines is then two subtractions.
+            free = ~self._grid_fg
+            sums = (self._diff * free[..., None]).sum(axis=self._across)
+            counts = free.sum(axis=self._across).astype(np.float64)
+            zero = np.zeros((1, 3))
+            self._line_sums = (
+                np.concatenate([zero, np.cumsum(sums, axis=0)]),
+                np.concatenate([[0.0], np.cumsum(counts)]),
+            )
+        cum_sum, cum_n = self._line_sums
+        ys, xs = np.nonzero(part)
+        gy, gx = (ys + y) // 2, (xs + x) // 2
+        along = gx if self._across == 0 else gy  # grid lines (columns or rows) the blob spans
+        lo, hi = int(along.min()), int(along.max()) + 1
+        n_lines = len(cum_n) - 1
+        span = hi - lo
+        # The reference: one blob length of lines each side, a blob length away.
+        runs = [
+            (max(0, lo - 2 * span), max(0, lo - span)),
+            (min(n_lines, hi + span), min(n_lines, hi + 2 * span)),
+        ]
+        ref_n = sum(cum_n[b] - cum_n[a] for a, b in runs)
+        if ref_n == 0:
+            return 0.0
+        ref = sum(cum_sum[b] - cum_sum[a] for a, b in runs) / ref_n
+        rest_n = cum_n[hi] - cum_n[lo]
+        if rest_n < BAND_MIN_REST * self._belt_width * span:
+            return 0.0
+        rest = (cum_sum[hi] - cum_sum[lo]) / rest_n - ref
+        own = self._diff[gy, gx].mean(axis=0) - ref
+        power = float(own @ own)
+        return float(rest @ own) / power if power > 0 else 0.0
 
     def _thin(self, piece: np.ndarray) -> bool:
         """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
@@ -181,6 +255,9 @@ class Detector:
                 continue
             if ready and not self._stands_out(piece, x, y):
                 self.stats.faint += 1
+                continue
+            if ready and self._in_band(piece, x, y):
+                self.stats.bands += 1
                 continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):
                 blob = self._blob(part, x, y, small[y : y + h, x : x + w])

@@ -121,3 +121,24 @@ def test_position_noise_does_not_accumulate_in_the_odometer():
                   if k else [v] * 3)
     err = [belt.odometer(k / FPS) - true[k] for k in range(600)]
     assert max(abs(e) for e in err) < 4 * sigma  # a random walk would reach ~ sigma * sqrt(600)
+
+
+def test_one_object_on_a_slow_belt_at_a_high_frame_rate_keeps_the_speed():
+    """7 cm/s at 90 fps and 8 px/cm is 0.6 px a frame: one object's velocity samples scatter by
+    half the speed. Only slowdowns are confirmed, so an estimate that never learned this noise
+    (no second object to scatter about) ratcheted down towards zero."""
+    rng = np.random.default_rng(4)
+    fps, speed, px_per_cm = 90.0, 7.0, 8.0
+    belt = BeltMotion(nominal_cm_s=speed)
+    # Each sample: the displacement of a blob centre (0.25 px noise at each end) over a frame.
+    noise_cm_s = 0.25 * np.sqrt(2) / px_per_cm * fps
+    speeds = []
+    for i in range(1, 900):
+        belt.advance(i / fps, [speed + float(rng.normal(0.0, noise_cm_s))])
+        speeds.append(belt.speed_cm_s)
+    # The speed is a fit over 0.3 s of such samples: its median, not its last value. The
+    # odometer still falls a few per cent short (measured 88-99 % over seeds 0-4): the lone
+    # slowdowns confirmed in the first ticks, before the noise is known. Before the noise was
+    # learned from a lone object's innovations it ended at 0.46 cm/s and 20 % of the travel.
+    assert float(np.median(speeds[90:])) == pytest.approx(speed, abs=1.0)
+    assert 0.85 <= belt.travel(1 / fps, 899 / fps) / (speed * 898 / fps) <= 1.1

@@ -195,6 +195,12 @@ class BeltMotion:
         self._rejected_open = sum(1 for x in s if abs(x - v) > tol)
         if len(s) >= 2:
             self._residuals.extend(abs(x - v) for x in s)
+        else:
+            # One object in view has no consensus to scatter about: its innovation (sample
+            # against prediction) stands in, a little wider. Without it a slow belt seen by one
+            # object at a high frame rate (sub-pixel steps) never learned its noise, and since
+            # only slowdowns are confirmed, noise ratcheted the estimate towards zero.
+            self._residuals.extend(abs(x - p) for x in s)
 
     def _integrate(self, v: float | None, use_held: bool) -> None:
         """Fix the last two knots: the previous one as it stood (or at the held sample, now

@@ -55,6 +55,10 @@ class DetectConfig:
     freeze_below_cm_s: float = 3.0  # background learning stops while the belt stands still
     split_touching: bool = True
     split_min_solidity: float = 0.95  # blobs less convex than this are tried for a split
+    # Drop blobs no 1.4 cm disc fits in (painted lines, seam edges). Off by default: where MOG2
+    # sees only the rim of a dark object on a belt of its colour, the rim is thin too, and on
+    # our tuning looks it lost more objects than it removed marks (docs/detection.md).
+    drop_thin: bool = False
 
 
 @dataclass(frozen=True)
@@ -391,6 +395,7 @@ def _detect(t: Table) -> DetectConfig:
         split_min_solidity=t.getfloat(
             "split_min_solidity", d.split_min_solidity, minval=0.0, maxval=1.0
         ),
+        drop_thin=t.getbool("drop_thin", d.drop_thin),
     )
     t.check_unused()
     return cfg

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -103,7 +105,7 @@ def test_touching_discs_are_split_but_a_banana_is_not():
 def test_a_painted_line_is_not_an_object_but_a_disc_beside_it_is():
     # A 0.8 cm wide stripe of paint, long and plainly darker than the belt (no produce is
     # thinner than 1.4 cm), and an apple-sized disc of the same paint colour.
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    det = Detector(replace(DetectConfig(), drop_thin=True), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
     frame = disc(bg, 450, 240, 40)
@@ -114,7 +116,7 @@ def test_a_painted_line_is_not_an_object_but_a_disc_beside_it_is():
 
 
 def test_an_object_coming_into_view_as_a_sliver_is_kept():
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    det = Detector(replace(DetectConfig(), drop_thin=True), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
     (b,) = det.detect(disc(bg, -68, 240, 80))  # a 12 px sliver of a large part

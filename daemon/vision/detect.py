@@ -250,7 +250,7 @@ class Detector:
             if area < self.min_area_small:
                 continue
             piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
-            if self._thin(piece) and not self._at_border(piece, x, y):
+            if self.cfg.drop_thin and self._thin(piece) and not self._at_border(piece, x, y):
                 self.stats.thin += 1
                 continue
             if ready and not self._stands_out(piece, x, y):

@@ -362,3 +362,86 @@ def test_observe_never_fires() -> None:
     out: list[dict[str, Any]] = []
     belt.run(1.5, 50.0, lambda t: out.extend(stage.step([], 0, t, True)))
     assert out == [] and stage.stats.fired == 0
+
+
+TWO_LANES = (JetLane(-10.0, 0.0, 0), JetLane(0.0, 10.0, 1))
+
+
+def _air(c: Commit, valve_s: float = 0.010) -> tuple[float, float]:
+    """When the valve's air is on at the jet line: the coil delayed by the valve response."""
+    return c.on_s + valve_s, c.on_s + valve_s + c.ms / 1000
+
+
+def test_second_lane_is_not_fired_onto_a_kept_neighbour() -> None:
+    # The target straddles the lane border (its centre in lane 0); beside it, in lane 1 and at
+    # the same point along the belt, an object the model keeps.
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt, JetsConfig(mode="assist", distance_cm=40.0, lanes=TWO_LANES))
+    sched.keep(2, mark_cm=0.5, across_cm=5.0, radius_cm=3.0)
+    assert sched.add(1, mark_cm=0.0, across_cm=-0.5, radius_cm=3.0)
+    belt.run(1.5, 50.0, sched.tick)
+    assert len(fired) == 1 and fired[0].lanes == [0]
+    assert fired[0].ms == pytest.approx(60.0)  # its own lane's air is untouched
+    assert sched.stats.lanes_dropped == 1
+    # With nobody beside it, both lanes fire (docs/jets.md, "Two lanes").
+    belt2 = Belt(50.0)
+    sched2, fired2 = _schedule(belt2, JetsConfig(mode="assist", distance_cm=40.0,
+                                                 lanes=TWO_LANES))
+    sched2.keep(2, mark_cm=12.0, across_cm=5.0, radius_cm=3.0)  # well behind it
+    sched2.add(1, mark_cm=0.0, across_cm=-0.5, radius_cm=3.0)
+    belt2.run(1.5, 50.0, sched2.tick)
+    assert [c.lanes for c in fired2] == [[0, 1]]
+
+
+@pytest.mark.parametrize("behind", [True, False])
+def test_air_is_trimmed_to_the_gap_before_a_kept_neighbour(behind: bool) -> None:
+    # 60 ms at 50 cm/s sweeps 1.5 cm either side of the target's centre; the kept neighbour's
+    # core (radius 4: its middle 4 cm) begins 1 cm from that centre, in the same lane.
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    sign = 1.0 if behind else -1.0
+    sched.keep(2, mark_cm=sign * 3.0, across_cm=0.0, radius_cm=4.0)
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(1.5, 50.0, sched.tick)
+    assert len(fired) == 1 and sched.stats.trimmed == 1
+    c = fired[0]
+    assert c.ms == pytest.approx(50.0)  # 2.5 cm of belt at 50 cm/s
+    on, off = _air(c)
+    centre = _true_crossing(belt.motion, 40.0, belt.t)
+    core_edge = _true_crossing(belt.motion, 40.0 + sign * 1.0, belt.t)
+    assert on < centre < off  # the target is still struck
+    if behind:
+        assert off <= core_edge + 1e-3 and on == pytest.approx(centre - 0.030, abs=1e-3)
+    else:
+        assert on >= core_edge - 1e-3 and off == pytest.approx(centre + 0.030, abs=1e-3)
+
+
+def test_a_target_under_a_kept_neighbours_core_is_spared() -> None:
+    belt = Belt(50.0)
+    sched, fired = _schedule(belt)
+    sched.keep(2, mark_cm=0.5, across_cm=1.0, radius_cm=3.0)  # its core holds the target's centre
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(1.5, 50.0, sched.tick)
+    assert fired == [] and sched.stats.spared == 1
+    assert sched.kept == {}  # forgotten once past the jet: memory stays bounded
+
+
+def test_the_stage_keeps_the_air_off_what_the_model_kept() -> None:
+    # Two objects side by side: the model removes the one straddling the border and keeps its
+    # neighbour in lane 1; the stage must tell the schedule about the kept one.
+    belt = Belt(50.0)
+    cfg = parse_config({**SCENE, "jets": {
+        "mode": "active", "distance_cm": 40.0,
+        "lanes": [{"from_cm": -10.0, "to_cm": 0.0, "io_lane": 0},
+                  {"from_cm": 0.0, "to_cm": 10.0, "io_lane": 1}]}})
+    stage = JetStage(cfg, Clocks(FPS, belt.motion))
+    for track, across in ((5, -0.5), (6, 5.0)):
+        stage.on_track(TrackSummary(track, "anterior", 0, 10, 0.0, 0.3, mark_cm=0.0,
+                                    across_cm=across, radius_cm=3.0, colour=(0.0, 0.0, 0.0),
+                                    hits=10, crops=()))
+    stage.step([{"type": "prediction", "track": 6, "p_remove": 0.02, "model": 2},
+                {"type": "prediction", "track": 5, "p_remove": 0.97, "model": 2}], 0, belt.t,
+               True)
+    rejects: list[dict[str, Any]] = []
+    belt.run(1.5, 50.0, lambda t: rejects.extend(stage.step([], 0, t, True)))
+    assert [(r["track"], r["lanes"]) for r in rejects] == [(5, [0])]

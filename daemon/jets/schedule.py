@@ -14,7 +14,21 @@ is not subtracted here: the I/O writer already sends each edge half its measured
 
 Not fired blind: no commit while the belt runs slower than `min_speed_cm_s` or while the speed has
 gone unmeasured for `SPEED_FRESH_S` (an unseen stop); if the on-edge passes meanwhile, the object
-is skipped and counted. One commit per object, then it leaves the schedule."""
+is skipped and counted. One commit per object, then it leaves the schedule.
+
+No spill onto what the daemon decided to keep. The objects decided but not to be fired at (the
+model keeps them, or they are held back for audit) are remembered until they have passed the
+jet. While the air of a lane is on, the belt passing the jet line is the stretch of v * width
+centred on the target; a kept neighbour is in its way when its core (the middle half of its
+diameter, the part `lanes_for` tests) lies in front of that lane and overlaps that stretch.
+Then:
+- in a lane that does not hold the target's centre (the second lane of an object spanning two),
+  that lane is not fired: the target is still struck from its own lane, and a neighbour
+  blown off costs more than an off-centre strike (an audited object so removed would bias the
+  precision the gate measures);
+- in the target's own lane, the air is trimmed to end before (or start after) the neighbour's
+  core; if what is left does not hold the target's centre or is shorter than `pulse_min_ms`,
+  the object is not fired at and is counted `spared`: the worker takes it."""
 
 from __future__ import annotations
 
@@ -22,10 +36,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from daemon.config import JetsConfig
-from daemon.jets.geometry import lanes_for, pulse_ms
+from daemon.jets.geometry import CORE, lanes_for, pulse_ms
 from daemon.timebase import Clocks
 
 SPEED_FRESH_S = 2.0  # a speed estimate older than this may hide a stop
+KEPT_MAX = 1000  # kept objects remembered at most (far more than lie between view and jet)
 
 
 @dataclass
@@ -34,8 +49,19 @@ class Plan:
     target_cm: float  # odometer reading at which the object's centre meets the jet line
     radius_cm: float
     lanes: list[int]
+    across_cm: float = 0.0
     on_s: float | None = None  # latest planned on-edge, run seconds
     ms: float = 0.0
+    fire_lanes: list[int] = field(default_factory=list)  # lanes clear of kept neighbours
+
+
+@dataclass(frozen=True)
+class Kept:
+    """An object decided, not to be fired at: a pulse must not blow it off."""
+
+    target_cm: float  # odometer reading at which its centre meets the jet line
+    radius_cm: float
+    lanes: frozenset[int]  # lanes its core lies in front of
 
 
 @dataclass(frozen=True)
@@ -53,6 +79,9 @@ class ScheduleStats:
     late: int = 0  # on-edge passed before it could be committed (late decision)
     blind: int = 0  # on-edge passed while the belt's motion was unknown (stopped, unmeasured)
     no_lane: int = 0  # the object was outside every lane
+    spared: int = 0  # not fired: a kept neighbour in its own lane left no air for it
+    trimmed: int = 0  # fired with its air shortened to the gap before/after a kept neighbour
+    lanes_dropped: int = 0  # fired without a second lane that held a kept neighbour
 
 
 @dataclass
@@ -62,6 +91,7 @@ class Schedule:
     valve_s: float
     fire: Callable[[Commit], None] | None = None  # live: to the outputs
     plans: dict[int, Plan] = field(default_factory=dict)
+    kept: dict[int, Kept] = field(default_factory=dict)
     stats: ScheduleStats = field(default_factory=ScheduleStats)
 
     def add(self, track: int, mark_cm: float, across_cm: float, radius_cm: float) -> bool:
@@ -70,14 +100,26 @@ class Schedule:
             self.stats.no_lane += 1
             return False
         if track not in self.plans:  # at most one pulse per object
-            self.plans[track] = Plan(track, mark_cm + self.cfg.distance_cm, radius_cm, lanes)
+            self.plans[track] = Plan(track, mark_cm + self.cfg.distance_cm, radius_cm, lanes,
+                                     across_cm)
         return True
+
+    def keep(self, track: int, mark_cm: float, across_cm: float, radius_cm: float) -> None:
+        """An object decided not to be fired at: no pulse may spill onto it."""
+        lanes = frozenset(lanes_for(across_cm, radius_cm, self.cfg.lanes))
+        if lanes:
+            self.kept[track] = Kept(mark_cm + self.cfg.distance_cm, radius_cm, lanes)
+            while len(self.kept) > KEPT_MAX:
+                del self.kept[next(iter(self.kept))]  # the oldest
 
     def tick(self, now_s: float) -> list[Commit]:
         """Re-plan every pending object at run time now_s; commit those that are due."""
         out = []
         belt = self.clocks.belt
         measured = belt.measured_t is not None and now_s - belt.measured_t <= SPEED_FRESH_S
+        now_cm = self.clocks.belt_cm(now_s)
+        for track in [k for k, o in self.kept.items() if o.target_cm + o.radius_cm < now_cm]:
+            del self.kept[track]  # past the jet
         for track in list(self.plans):
             plan = self.plans[track]
             arrival = self.clocks.run_at_belt(plan.target_cm, now_s, self.cfg.min_speed_cm_s)
@@ -86,19 +128,59 @@ class Schedule:
                     del self.plans[track]  # it may have passed the jet unseen: not fired blind
                     self.stats.blind += 1
                 continue
-            plan.ms = pulse_ms(self.cfg, plan.radius_cm, belt.speed_at(arrival))
+            speed = belt.speed_at(arrival)
+            plan.ms = pulse_ms(self.cfg, plan.radius_cm, speed)
             plan.on_s = arrival - self.valve_s - plan.ms / 2000.0
+            if not self._clear(plan, speed, arrival):
+                del self.plans[track]
+                self.stats.spared += 1
+                continue
             if plan.on_s < now_s:
                 del self.plans[track]
                 self.stats.late += 1
             elif plan.on_s - now_s <= self.cfg.commit_s:
                 del self.plans[track]
-                commit = Commit(track, plan.lanes, plan.on_s, plan.ms, now_s)
+                commit = Commit(track, plan.fire_lanes, plan.on_s, plan.ms, now_s)
                 self.stats.committed += 1
+                self.stats.lanes_dropped += len(plan.fire_lanes) < len(plan.lanes)
+                self.stats.trimmed += plan.ms < pulse_ms(self.cfg, plan.radius_cm, speed) - 1e-9
                 if self.fire is not None:
                     self.fire(commit)
                 out.append(commit)
         return out
+
+    def _clear(self, plan: Plan, speed: float, arrival: float) -> bool:
+        """Keep the air off kept neighbours (the module's docstring): set plan.fire_lanes and
+        trim plan.on_s / plan.ms. False when no air can reach the target without one."""
+        plan.fire_lanes = list(plan.lanes)
+        half = speed * plan.ms / 2000.0  # belt cm passing the jet either side of the centre
+        lo, hi = plan.target_cm - half, plan.target_cm + half
+        in_way = [k for k in self.kept.values()
+                  if k.target_cm - CORE * k.radius_cm < hi and lo < k.target_cm + CORE * k.radius_cm
+                  and not k.lanes.isdisjoint(plan.lanes)]
+        if not in_way:
+            return True
+        own = {ln.io_lane for ln in self.cfg.lanes if ln.from_cm <= plan.across_cm < ln.to_cm}
+        own = own & set(plan.lanes) or set(plan.lanes)  # a centre in a gap: every lane is its own
+        for k in in_way:
+            if k.lanes.isdisjoint(own):
+                continue
+            if k.target_cm >= plan.target_cm:  # it follows: the air ends before its core
+                hi = min(hi, k.target_cm - CORE * k.radius_cm)
+            else:
+                lo = max(lo, k.target_cm + CORE * k.radius_cm)
+        if not lo < plan.target_cm < hi:
+            return False
+        # A second lane fires only if nothing kept is in front of it during the (trimmed) air.
+        plan.fire_lanes = [ln for ln in plan.lanes if ln in own or not any(
+            ln in k.lanes and k.target_cm - CORE * k.radius_cm < hi
+            and lo < k.target_cm + CORE * k.radius_cm for k in in_way)]
+        ms = 1000.0 * (hi - lo) / max(speed, 1e-6)
+        if ms < self.cfg.pulse_min_ms - 1e-9:
+            return False
+        plan.on_s = arrival + (lo - plan.target_cm) / max(speed, 1e-6) - self.valve_s
+        plan.ms = ms
+        return True
 
     def drop(self) -> int:
         """End of run: what is still planned is not fired."""

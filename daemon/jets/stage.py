@@ -127,8 +127,11 @@ class JetStage:
             self.on_decision(d, tr)
         if d.audited:
             self.stats.audited += 1
-        if d.fire and tr is not None:
-            self.schedule.add(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm)
+        if tr is not None:
+            if d.fire:
+                self.schedule.add(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm)
+            else:  # kept or audited: no pulse may blow it off (schedule.py)
+                self.schedule.keep(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm)
 
     def _stale(self, t: float, learner_alive: bool) -> str | None:
         if not learner_alive:

@@ -143,6 +143,7 @@ class TwinResult:
     non_targets_hit: int = 0
     late: int = 0
     blind: int = 0
+    spared: int = 0  # not fired: a kept neighbour was in the air's way (jets/schedule.py)
     audited: int = 0  # targets left to the worker on purpose (the audit fraction)
     errors_ms: list[float] = field(default_factory=list)
     planned_ms: list[float] = field(default_factory=list)  # planned on-edge minus ideal
@@ -156,7 +157,7 @@ class TwinResult:
         return [
             f"twin          {self.objects} objects crossed the jet line, {self.targets} targets",
             f"pulses        {self.committed} committed, {self.late} too late, {self.blind} "
-            "withheld (belt motion unknown)",
+            f"withheld (belt motion unknown), {self.spared} spared (a kept neighbour in the way)",
             f"hits          {self.fired_hit} of {self.committed} objects fired at "
             f"({100 * self.fired_hit / max(self.committed, 1):.1f} %); targets removed "
             f"{self.targets_hit} of {self.targets} "
@@ -231,7 +232,8 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
     hits, hit_ids = judge(world, edges, base, cfg.jets.distance_cm, cfg.jets.lanes, io.lanes,
                           valve_s)
     r = TwinResult(committed=stage.schedule.stats.committed, late=stage.schedule.stats.late,
-                   blind=stage.schedule.stats.blind, audited=stage.stats.audited,
+                   blind=stage.schedule.stats.blind, spared=stage.schedule.stats.spared,
+                   audited=stage.stats.audited,
                    errors_ms=[h.error_ms for h in hits])
     end = world.travel[-1]
     for o in world.objects:

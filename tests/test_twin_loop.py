@@ -4,9 +4,13 @@ so the posterior camera never sees it and it never becomes a training label."""
 
 from __future__ import annotations
 
+import os
+import threading
 from pathlib import Path
 
-from daemon.sim.loop import LoopOptions, run_loop
+from daemon.sim.loop import LoopOptions, realtime_refused, run_loop
+from daemon.sim.module_host import ModuleHost
+from firmware_io.modbus_bus import ModbusTcpBus
 
 
 def test_twin_removes_what_the_jets_hit_and_the_daemon_sees_it_gone(tmp_path: Path) -> None:
@@ -35,3 +39,35 @@ def test_twin_removes_what_the_jets_hit_and_the_daemon_sees_it_gone(tmp_path: Pa
     assert not any(o.jetted and o.id in r.worker_t for o in r.objects)
     errors = [p.error_ms for p in r.pulses if p.error_ms is not None]
     assert errors and sorted(abs(e) for e in errors)[len(errors) // 2] < 5.0, r.report()
+
+
+def test_module_sync_holds_every_edge_the_module_made() -> None:
+    # The edges come through a pipe and a reader thread; the twin judges a jet crossing only
+    # after sync(), which must hold the edge of a write the module has already acknowledged.
+    host = ModuleHost(coils=4)
+    try:
+        bus = ModbusTcpBus("127.0.0.1", host.port, 1, 1.0)
+        bus.connect()
+        try:
+            for i in range(30):
+                bus.write_coil(i % 4, i % 8 < 4)
+                assert len(host.sync()) == i + 1, i
+        finally:
+            bus.close()
+        assert host.sync_timeouts == 0
+    finally:
+        host.close()
+
+
+def test_realtime_probe_says_why_and_leaves_the_caller_alone() -> None:
+    assert realtime_refused(0) is None
+    why = realtime_refused(100)  # above SCHED_FIFO's 99: refused everywhere
+    assert why is not None and "nvalid" in why
+    before = os.sched_getscheduler(0)
+    realtime_refused(10)  # granted or not, only the probe's own thread may change
+    assert os.sched_getscheduler(0) == before
+    seen: list[int] = []
+    t = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))
+    t.start()
+    t.join()
+    assert seen == [before]

@@ -3,7 +3,10 @@ jets, the worker's picks and a task change, with the numbers docs/jets.md report
 
     .venv/bin/python tools/twin_loop.py [--minutes 10] [--seed 0] [--task 1] [--change-to 2]
         [--no-change] [--worker-error 0.02] [--change-after-open-s 90] [--fps 15]
-        [--realtime-priority 0] [--module-priority 0] [--state-dir DIR]
+        [--realtime-priority 10] [--module-priority 20] [--state-dir DIR]
+
+The priorities are asked for as a packhouse unit grants them (systemd/vegbot.service:
+LimitRTPRIO=10); where they are refused the run says so in one line and goes on without.
 """
 
 from __future__ import annotations
@@ -28,9 +31,10 @@ def main() -> None:
     ap.add_argument("--worker-error", type=float, default=d.worker_error)
     ap.add_argument("--change-after-open-s", type=float, default=d.change_after_open_s)
     ap.add_argument("--fps", type=float, default=d.fps)
-    ap.add_argument("--realtime-priority", type=int, default=0,
-                    help="SCHED_FIFO priority of the I/O writer thread ([io] realtime_priority)")
-    ap.add_argument("--module-priority", type=int, default=0,
+    ap.add_argument("--realtime-priority", type=int, default=d.realtime_priority,
+                    help="SCHED_FIFO priority of the I/O process ([io] realtime_priority; "
+                    "0: the normal scheduler)")
+    ap.add_argument("--module-priority", type=int, default=d.module_priority,
                     help="SCHED_FIFO priority of the simulated module's process (it stands in "
                     "for hardware with its own CPU)")
     ap.add_argument("--state-dir", type=Path)

@@ -136,7 +136,9 @@ def add_subcommands(sub: argparse._SubParsersAction) -> None:
         "gate, the jet schedule): the gate stays closed while the model learns, opens once it "
         "has proven itself against the worker, the jets take over and the worker's picks drop; "
         "then the worker is told to pick another kind and the gate closes again. About 6 "
-        "minutes; needs no hardware and no arguments. --replay instead simulates footage, "
+        "minutes; needs no hardware and no arguments. The I/O process asks for SCHED_FIFO 10 "
+        "(as the systemd unit grants it) and the simulated module for 20; where refused, one "
+        "line says so and it runs without. --replay instead simulates footage, "
         "replays it flat out, prints the scores and writes a learning curve.",
     )
     p.add_argument("--minutes", type=float, default=None,

@@ -27,6 +27,7 @@ import bisect
 import logging
 import math
 import statistics
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -38,6 +39,7 @@ import numpy as np
 from daemon.config import Config, parse_config
 from daemon.jets.decide import Decision
 from daemon.jets.live import LiveJets, open_jet_outputs
+from daemon.jets.schedule import Commit
 from daemon.jets.stage import JetStats
 from daemon.runtime.pipeline import CAMERAS, build_pipeline
 from daemon.sim.layout import Placed, circle
@@ -75,8 +77,12 @@ class LoopOptions:
     distance_cm: float = 150.0
     jet_cm: float = 70.0
     audit_fraction: float = 0.1
-    realtime_priority: int = 0  # the I/O writer's SCHED_FIFO priority (0: none)
-    module_priority: int = 0  # the simulated module's process, standing in for hardware
+    # SCHED_FIFO for the I/O writer, as systemd/vegbot.service grants it (LimitRTPRIO=10) and
+    # the example config asks (io.realtime_priority = 10); the simulated module's process above
+    # it, standing in for hardware with its own CPU. 0: the normal scheduler. Where the system
+    # refuses them, the twin says so in one line and runs without (run_loop).
+    realtime_priority: int = 10
+    module_priority: int = 20
     mode: str = "assist"  # [jets] mode; "active" fires at every p_remove >= threshold
     threshold: float = 0.5  # [learn] threshold
 
@@ -129,6 +135,11 @@ class LoopResult:
     jet_stats: JetStats | None = None  # the daemon's own count (fired, jetted, jet misses ...)
     late: int = 0  # decisions to fire whose on-edge had passed before they could be committed
     blind: int = 0
+    spared: int = 0  # decisions to fire not fired: a kept neighbour in the air's way
+    commits: list[Commit] = field(default_factory=list)
+    # How long before its on-edge (monotonic clock) each commit reached the outputs, by track:
+    # under the writer's lead (half a Modbus round trip) the edge can only be late.
+    commit_lead_ms: dict[int, float] = field(default_factory=dict)
 
     @property
     def open_t(self) -> float | None:
@@ -156,6 +167,21 @@ class LoopScene(Scene):
         if gone is not None and travel_px >= gone:
             return None
         return super().placement(o, travel_px)
+
+
+def realtime_refused(prio: int) -> str | None:
+    """Why SCHED_FIFO at prio is refused here (None: granted, or prio 0). Asked from a thread
+    of its own, which ends: nothing else in this process changes scheduler."""
+    if prio <= 0:
+        return None
+    from firmware_io.writer import set_realtime
+
+    why: list[str | None] = []
+    probe = threading.Thread(target=lambda: why.append(set_realtime(prio)),
+                             name="vegbot-rt-probe")
+    probe.start()
+    probe.join()
+    return why[0] if why else "the probe thread failed"
 
 
 def loop_config(opts: LoopOptions, roi: tuple[int, int, int, int], port: int) -> Config:
@@ -189,6 +215,12 @@ def run_loop(opts: LoopOptions, state_dir: Path,
     sim = SimOptions(minutes=opts.minutes, seed=opts.seed, task=opts.task, fps=opts.fps,
                      worker_error=opts.worker_error, px_per_cm=opts.px_per_cm,
                      width=opts.width, height=opts.height, distance_cm=opts.distance_cm)
+    refused = realtime_refused(max(opts.realtime_priority, opts.module_priority))
+    if refused is not None:
+        (say or log.warning)(f"real-time priority refused ({refused}): the I/O writer and the "
+                             "simulated module run at the normal scheduler, so pulse edges may "
+                             "come late while the machine is busy")
+        opts = replace(opts, realtime_priority=0, module_priority=0)
     p = plan(sim)
     later = plan(replace(sim, task=opts.change_to)).outcomes if opts.change_to is not None \
         else None
@@ -229,6 +261,15 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
     pipe = build_pipeline(cfg, state_dir, deterministic=False)
     outputs = open_jet_outputs(cfg)
     jets = LiveJets(pipe, outputs)
+    handed = pipe.jets.schedule.fire
+    assert handed is not None
+
+    def timed(c: Commit) -> None:
+        res.commits.append(c)
+        res.commit_lead_ms[c.track] = 1000 * (pipe.clocks.io_s(c.on_s) - time.monotonic())
+        handed(c)
+
+    pipe.jets.fire = pipe.jets.schedule.fire = timed
     odo: list[float] = []  # the daemon's odometer at each rendered tick
     world: list[float] = []  # the world's travel then
 
@@ -296,7 +337,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
                 o.jet_t = time_at(o.mark_cm + opts.jet_cm)
                 if o.jet_t is None:
                     continue
-                edges = device.edges() if edges is None else edges
+                edges = device.sync() if edges is None else edges
                 lanes = [lane for a, b, lane in spans if a <= o.across_cm < b]
                 if any(air_on(lane, base + o.jet_t - valve_s, edges) for lane in lanes):
                     o.jetted = True
@@ -351,7 +392,8 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
     finally:
         outputs.close()
     res.jet_stats = pipe.jets.stats
-    res.late, res.blind = pipe.jets.schedule.stats.late, pipe.jets.schedule.stats.blind
+    sst = pipe.jets.schedule.stats
+    res.late, res.blind, res.spared = sst.late, sst.blind, sst.spared
     res.summary = [f"jets          {pipe.jets.status()}"]
     if pipe.learning is not None:
         st = pipe.learning.learner.stats
@@ -435,8 +477,16 @@ def report(r: LoopResult) -> list[str]:
         lines.append(f"targets       removed by the jets while open: "
                      f"{_pct(sum(ob.jetted for ob in targets), len(targets))} of those not held "
                      f"back for audit ({len(audited)} audited)")
+        # Told apart: air that spilled onto an object nobody aimed at (the jets' mechanics),
+        # and a non-target the model itself decided to remove (the model's precision).
+        aimed = {oid for oid in r.fired.values() if oid is not None}
+        false = [ob for ob in others if ob.jetted]
+        spilt = [ob for ob in false if ob.id not in aimed]
         lines.append(f"false fires   non-targets removed while open: "
-                     f"{_pct(sum(ob.jetted for ob in others), len(others))}")
+                     f"{_pct(len(false), len(others))}")
+        lines.append(f"  of which    hit by a pulse aimed at another object: "
+                     f"{_pct(len(spilt), len(others))}; the model decided to remove them: "
+                     f"{_pct(len(false) - len(spilt), len(others))}")
     missed = [ob for ob in targets if not ob.jetted]
     if missed:
         said = {oid: d for d, oid in r.decisions.values() if oid is not None}
@@ -447,7 +497,7 @@ def report(r: LoopResult) -> list[str]:
         lines.append(f"  not removed {len(missed)}: no decision {none}, the model kept {kept}, "
                      f"fired at but missed {air}, decided to fire but never fired "
                      f"{len(missed) - none - kept - air} (the schedule: {r.late} too late, "
-                     f"{r.blind} withheld)")
+                     f"{r.blind} withheld, {r.spared} spared for a kept neighbour)")
     errs = [p.error_ms for p in r.pulses if p.error_ms is not None]
     if errs:
         a = sorted(abs(e) for e in errs)
@@ -456,6 +506,9 @@ def report(r: LoopResult) -> list[str]:
                      f"{a[min(len(a) - 1, int(0.99 * len(a)))]:.2f}, max {a[-1]:.2f} ms "
                      f"({len(errs)} pulses on objects, "
                      f"{sum(p.object_id is None for p in r.pulses)} on nothing)")
+    slow = _slow_pulses(r)
+    if slow:
+        lines.append("  over 3 ms   " + ", ".join(slow))
     stray = [p for p in r.pulses if p.object_id is None]
     if stray:
         crossings = sorted(ob.jet_t for ob in r.objects if ob.jet_t is not None)
@@ -472,6 +525,22 @@ def report(r: LoopResult) -> list[str]:
     lines.append("worker picks  " + f"{before:.1f}/min while the gate was closed"
                  + (f", {after:.1f}/min while it was open" if after is not None else ""))
     return lines + [s for s in r.summary if s]
+
+
+def _slow_pulses(r: LoopResult) -> list[str]:
+    """Each pulse more than 3 ms off, with how early its commit reached the outputs: a commit
+    that came later than the writer's lead says the pipeline was late, not the I/O."""
+    out = []
+    for p in r.pulses:
+        if p.error_ms is None or abs(p.error_ms) <= 3.0:
+            continue
+        c = min((c for c in r.commits if p.lane in c.lanes), default=None,
+                key=lambda c: abs(c.on_s - p.on_s))
+        lead = r.commit_lead_ms.get(c.track) if c is not None and abs(c.on_s - p.on_s) < 0.1 \
+            else None
+        out.append(f"{p.error_ms:+.1f} ms" + (f" (committed {lead:.0f} ms ahead)"
+                                              if lead is not None else ""))
+    return out
 
 
 def _obj(r: LoopResult, oid: int) -> LoopObject:

@@ -4,7 +4,12 @@ request waits. It serves Modbus TCP on a free loopback port and reports every co
 system-wide monotonic clock, to its parent.
 
     child:  python -m daemon.sim.module_host --coils N
-            stdout: "port P" once, then "edge T COIL 0|1" per coil change; exits on stdin EOF
+            stdout: "port P" once, then "edge T COIL 0|1" per coil change, and "synced N"
+            for each "sync N" line on stdin; exits on stdin EOF
+
+The edges come through a pipe and a reader thread, so at any moment the parent may not yet have
+the last few. `sync()` asks the module and waits for its answer: every edge the module made
+before it read the request is then in hand (the twin judges a jet crossing only with those).
 """
 
 from __future__ import annotations
@@ -32,8 +37,11 @@ class ModuleHost:
              "--priority", str(priority)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert self._proc.stdout is not None
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._edges: list[Edge] = []
+        self._asked = 0  # sync requests sent
+        self._synced = 0  # the last one answered
+        self.sync_timeouts = 0
         ready = threading.Event()
         self.port = 0
         self._reader = threading.Thread(target=self._read, args=(self._proc.stdout, ready),
@@ -53,10 +61,28 @@ class ModuleHost:
             elif part[:1] == ["edge"] and len(part) == 4:
                 with self._lock:
                     self._edges.append((float(part[1]), int(part[2]), part[3] == "1"))
+            elif part[:1] == ["synced"] and len(part) == 2:
+                with self._lock:
+                    self._synced = int(part[1])
+                    self._lock.notify_all()
 
     def edges(self) -> list[Edge]:
         """Every coil change so far, as (time.monotonic(), coil, value), oldest first."""
         with self._lock:
+            return list(self._edges)
+
+    def sync(self, timeout_s: float = 0.5) -> list[Edge]:
+        """Every coil change the module made before now (edges() may lag behind by a few).
+        After timeout_s without an answer, what has come so far (counted in sync_timeouts)."""
+        assert self._proc.stdin is not None
+        with self._lock:
+            self._asked += 1
+            n = self._asked
+        self._proc.stdin.write(f"sync {n}\n")
+        self._proc.stdin.flush()
+        with self._lock:
+            if not self._lock.wait_for(lambda: self._synced >= n, timeout_s):
+                self.sync_timeouts += 1
             return list(self._edges)
 
     def close(self) -> None:
@@ -90,7 +116,11 @@ def main() -> int:
     dev = SimIoDevice(tcp=("127.0.0.1", 0), coils=a.coils, on_edge=edge).start()
     print(f"port {dev.tcp_address[1]}", flush=True)
     try:
-        sys.stdin.read()  # until the parent closes the pipe, or dies
+        for line in sys.stdin:  # until the parent closes the pipe, or dies
+            part = line.split()
+            if part[:1] == ["sync"] and len(part) == 2:
+                with lock:  # after every edge already printed
+                    print(f"synced {part[1]}", flush=True)
     finally:
         dev.close()
     return 0

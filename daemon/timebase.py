@@ -24,6 +24,7 @@ guess.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 from daemon.sources.source import Frame
@@ -42,12 +43,23 @@ def rebase(frame: Frame, origin: float | None, base: float | None) -> Frame:
 class Clocks:
     """Conversions between source_s, run_s, belt_cm and io_s for one run."""
 
-    def __init__(self, fps: float, belt: BeltMotion, io_base: float | None = None) -> None:
+    def __init__(self, fps: float, belt: BeltMotion, io_base: float | None = None,
+                 wall: Callable[[], float] | None = None) -> None:
         if not fps > 0:
             raise ValueError(f"fps must be > 0, got {fps}")
         self.fps = fps
         self.belt = belt
         self.io_base = io_base
+        # Live: the real clock (io_s, time.monotonic), to tell how late a frame is processed.
+        self.wall = wall
+
+    def run_now(self, frame_run_s: float) -> float:
+        """What time it really is, in run_s, while a frame stamped frame_run_s is processed:
+        live, the later of the stamp and the real clock (frames are processed after their
+        stamp, by the camera's latency and the pipeline's); replay, the stamp."""
+        if self.wall is None or self.io_base is None:
+            return frame_run_s
+        return max(frame_run_s, self.wall() - self.io_base)
 
     def belt_cm(self, run_s: float) -> float:
         return self.belt.odometer(run_s)

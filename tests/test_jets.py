@@ -445,3 +445,22 @@ def test_the_stage_keeps_the_air_off_what_the_model_kept() -> None:
     rejects: list[dict[str, Any]] = []
     belt.run(1.5, 50.0, lambda t: rejects.extend(stage.step([], 0, t, True)))
     assert [(r["track"], r["lanes"]) for r in rejects] == [(5, [0])]
+
+
+def test_live_commits_are_due_by_the_real_clock_not_the_frames_stamp() -> None:
+    # Each frame is processed 60 ms after its stamp (camera latency plus the pipeline's work).
+    # Judged by the stamp, a pulse would reach the writer only 7-40 ms before its on-edge; by
+    # the real clock it still gets its commit_s, less at most one frame interval.
+    lag_s, base = 0.060, 1000.0
+    belt = Belt(50.0)
+    cfg = JetsConfig(mode="assist", distance_cm=40.0)
+    clocks = Clocks(FPS, belt.motion, io_base=base, wall=lambda: base + belt.t + lag_s)
+    leads: list[float] = []
+    sched = Schedule(cfg, clocks, valve_s=0.010,
+                     fire=lambda c: leads.append(c.on_s - (belt.t + lag_s)))
+    for i in range(12):  # marks spread over a frame interval and more: every phase
+        sched.add(i, mark_cm=i * 0.37, across_cm=0.0, radius_cm=3.0)
+    belt.run(2.0, 50.0, sched.tick)
+    assert len(leads) == 12
+    assert min(leads) > cfg.commit_s - 1 / FPS - 1e-6, leads
+    assert max(leads) <= cfg.commit_s + 1e-6

@@ -4,6 +4,7 @@ minute-by-minute trust line for the journal."""
 from __future__ import annotations
 
 import logging
+import time
 from typing import Any
 
 from daemon.config import Config
@@ -40,6 +41,7 @@ class LiveJets:
     def start(self, base: float) -> None:
         """base: the time.monotonic() reading that is run t = 0 (the cameras' common origin)."""
         self.pipe.clocks.io_base = base
+        self.pipe.clocks.wall = time.monotonic  # commits are due by the real clock (schedule.py)
 
     def _fire(self, c: Commit) -> None:
         at = self.pipe.clocks.io_s(c.on_s)

@@ -4,7 +4,10 @@ Each object to fire at has a target on the odometer: its mark (the odometer when
 anterior view centre) plus `distance_cm`. Every tick re-plans its arrival from the current speed
 estimate (timebase.Clocks.run_at_belt), so a speed change moves the pulse. The pulse is committed
 (handed to the outputs, or written as a reject in replay) once its on-edge is within `commit_s`:
-the later, the fresher the speed it uses, but the writer needs it ahead of time. The on-edge is
+the later, the fresher the speed it uses, but the writer needs it ahead of time. Live, "within"
+is by the real clock, not the frame's stamp: a frame is processed after its stamp (the camera's
+latency, the pipeline's work; up to 100 ms on the loaded twin), and a pulse judged due by the
+stamp alone reached the writer after its on-edge. The on-edge is
 
     arrival - valve_response - width / 2
 
@@ -115,6 +118,7 @@ class Schedule:
     def tick(self, now_s: float) -> list[Commit]:
         """Re-plan every pending object at run time now_s; commit those that are due."""
         out = []
+        real_s = self.clocks.run_now(now_s)  # live: the real clock, at least the frame's stamp
         belt = self.clocks.belt
         measured = belt.measured_t is not None and now_s - belt.measured_t <= SPEED_FRESH_S
         now_cm = self.clocks.belt_cm(now_s)
@@ -138,7 +142,7 @@ class Schedule:
             if plan.on_s < now_s:
                 del self.plans[track]
                 self.stats.late += 1
-            elif plan.on_s - now_s <= self.cfg.commit_s:
+            elif plan.on_s - real_s <= self.cfg.commit_s:
                 del self.plans[track]
                 commit = Commit(track, plan.fire_lanes, plan.on_s, plan.ms, now_s)
                 self.stats.committed += 1

@@ -140,6 +140,10 @@ class LoopResult:
     # How long before its on-edge (monotonic clock) each commit reached the outputs, by track:
     # under the writer's lead (half a Modbus round trip) the edge can only be late.
     commit_lead_ms: dict[int, float] = field(default_factory=dict)
+    track_marks: dict[int, float] = field(default_factory=dict)  # the daemon's mark (odometer)
+    odo: list[float] = field(default_factory=list)  # the daemon's odometer at each drawn tick
+    world: list[float] = field(default_factory=list)  # the world's travel then
+    odo_t: list[float] = field(default_factory=list)  # that tick's run time
 
     @property
     def open_t(self) -> float | None:
@@ -270,8 +274,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
         handed(c)
 
     pipe.jets.fire = pipe.jets.schedule.fire = timed
-    odo: list[float] = []  # the daemon's odometer at each rendered tick
-    world: list[float] = []  # the world's travel then
+    odo, world = res.odo, res.world  # the daemon's odometer at each drawn tick, the world's
 
     def to_world(mark: float) -> float:
         return float(np.interp(mark, odo, world)) if odo else mark
@@ -288,6 +291,8 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
 
     def decided(d: Decision, tr: TrackSummary | None) -> None:
         res.decisions[d.track] = (d, match(tr))
+        if tr is not None:
+            res.track_marks[d.track] = tr.mark_cm
 
     pipe.jets.on_decision = decided
 
@@ -351,6 +356,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
                         res.fired[e["track"]] = d[1] if d is not None else None
             odo.append(pipe.belt.odometer(t))
             world.append(float(travel_cm[k]))
+            res.odo_t.append(t)
             gate = pipe.jets.gate
             if gate.open != was_open:
                 was_open = gate.open

@@ -202,6 +202,7 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
         queue = sorted(world.objects, key=world.leaves_view)
         base = time.monotonic() + 0.2
         clocks.io_base = base
+        clocks.wall = time.monotonic  # as LiveJets.start
         nxt = 0
         for k in range(world.ticks):
             t = k / world.fps

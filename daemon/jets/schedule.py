@@ -146,8 +146,9 @@ class Schedule:
                 del self.plans[track]
                 commit = Commit(track, plan.fire_lanes, plan.on_s, plan.ms, now_s)
                 self.stats.committed += 1
-                self.stats.lanes_dropped += len(plan.fire_lanes) < len(plan.lanes)
-                self.stats.trimmed += plan.ms < pulse_ms(self.cfg, plan.radius_cm, speed) - 1e-9
+                self.stats.lanes_dropped += int(len(plan.fire_lanes) < len(plan.lanes))
+                full = pulse_ms(self.cfg, plan.radius_cm, speed)
+                self.stats.trimmed += int(plan.ms < full - 1e-9)
                 if self.fire is not None:
                     self.fire(commit)
                 out.append(commit)

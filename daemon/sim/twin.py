@@ -138,7 +138,8 @@ class TwinResult:
     objects: int = 0  # objects whose jet crossing falls inside the run
     targets: int = 0
     committed: int = 0  # pulses handed to the outputs
-    fired_hit: int = 0  # of the objects fired at, hit
+    fired: int = 0  # objects fired at whose crossing falls inside the run
+    fired_hit: int = 0  # of those, hit
     targets_hit: int = 0
     non_targets_hit: int = 0
     late: int = 0
@@ -158,8 +159,10 @@ class TwinResult:
             f"twin          {self.objects} objects crossed the jet line, {self.targets} targets",
             f"pulses        {self.committed} committed, {self.late} too late, {self.blind} "
             f"withheld (belt motion unknown), {self.spared} spared (a kept neighbour in the way)",
-            f"hits          {self.fired_hit} of {self.committed} objects fired at "
-            f"({100 * self.fired_hit / max(self.committed, 1):.1f} %); targets removed "
+            f"hits          {self.fired_hit} of {self.fired} objects fired at "
+            f"({100 * self.fired_hit / max(self.fired, 1):.1f} %"
+            + (f"; {self.committed - self.fired} more cross the jet after the run ends"
+               if self.committed > self.fired else "") + "); targets removed "
             f"{self.targets_hit} of {self.targets} "
             f"({100 * self.targets_hit / max(self.targets, 1):.1f} %; {self.audited} held back "
             f"for audit: {self.targets_hit} of {self.targets - self.audited} others); "
@@ -244,6 +247,7 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
         r.targets += o.target
         r.targets_hit += o.target and o.id in hit_ids
         r.non_targets_hit += (not o.target) and o.id in hit_ids
+        r.fired += o.id in fired
         r.fired_hit += o.id in fired and o.id in hit_ids
         c = plans.get(o.id)
         cross = world.time_at(o.mark_cm + cfg.jets.distance_cm)

@@ -512,6 +512,12 @@ def report(r: LoopResult) -> list[str]:
                      f"{a[min(len(a) - 1, int(0.99 * len(a)))]:.2f}, max {a[-1]:.2f} ms "
                      f"({len(errs)} pulses on objects, "
                      f"{sum(p.object_id is None for p in r.pulses)} on nothing)")
+    leads = list(r.commit_lead_ms.values())
+    if leads:
+        late = sum(1 for x in leads if x <= 0)
+        lines.append(f"commits       {len(leads)} handed to the outputs, {late} after their "
+                     "on-edge (the pipeline was late: the writer fires those late or skips them); "
+                     f"least lead {min(leads):.0f} ms")
     slow = _slow_pulses(r)
     if slow:
         lines.append("  over 3 ms   " + ", ".join(slow))

@@ -138,11 +138,13 @@ class TwinResult:
     objects: int = 0  # objects whose jet crossing falls inside the run
     targets: int = 0
     committed: int = 0  # pulses handed to the outputs
-    fired_hit: int = 0  # of the objects fired at, hit
+    fired: int = 0  # objects fired at whose crossing falls inside the run
+    fired_hit: int = 0  # of those, hit
     targets_hit: int = 0
     non_targets_hit: int = 0
     late: int = 0
     blind: int = 0
+    spared: int = 0  # not fired: a kept neighbour was in the air's way (jets/schedule.py)
     audited: int = 0  # targets left to the worker on purpose (the audit fraction)
     errors_ms: list[float] = field(default_factory=list)
     planned_ms: list[float] = field(default_factory=list)  # planned on-edge minus ideal
@@ -156,9 +158,11 @@ class TwinResult:
         return [
             f"twin          {self.objects} objects crossed the jet line, {self.targets} targets",
             f"pulses        {self.committed} committed, {self.late} too late, {self.blind} "
-            "withheld (belt motion unknown)",
-            f"hits          {self.fired_hit} of {self.committed} objects fired at "
-            f"({100 * self.fired_hit / max(self.committed, 1):.1f} %); targets removed "
+            f"withheld (belt motion unknown), {self.spared} spared (a kept neighbour in the way)",
+            f"hits          {self.fired_hit} of {self.fired} objects fired at "
+            f"({100 * self.fired_hit / max(self.fired, 1):.1f} %"
+            + (f"; {self.committed - self.fired} more cross the jet after the run ends"
+               if self.committed > self.fired else "") + "); targets removed "
             f"{self.targets_hit} of {self.targets} "
             f"({100 * self.targets_hit / max(self.targets, 1):.1f} %; {self.audited} held back "
             f"for audit: {self.targets_hit} of {self.targets - self.audited} others); "
@@ -201,6 +205,7 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
         queue = sorted(world.objects, key=world.leaves_view)
         base = time.monotonic() + 0.2
         clocks.io_base = base
+        clocks.wall = time.monotonic  # as LiveJets.start
         nxt = 0
         for k in range(world.ticks):
             t = k / world.fps
@@ -231,7 +236,8 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
     hits, hit_ids = judge(world, edges, base, cfg.jets.distance_cm, cfg.jets.lanes, io.lanes,
                           valve_s)
     r = TwinResult(committed=stage.schedule.stats.committed, late=stage.schedule.stats.late,
-                   blind=stage.schedule.stats.blind, audited=stage.stats.audited,
+                   blind=stage.schedule.stats.blind, spared=stage.schedule.stats.spared,
+                   audited=stage.stats.audited,
                    errors_ms=[h.error_ms for h in hits])
     end = world.travel[-1]
     for o in world.objects:
@@ -241,6 +247,7 @@ def run_twin(opts: SimOptions, cfg: Config) -> TwinResult:
         r.targets += o.target
         r.targets_hit += o.target and o.id in hit_ids
         r.non_targets_hit += (not o.target) and o.id in hit_ids
+        r.fired += o.id in fired
         r.fired_hit += o.id in fired and o.id in hit_ids
         c = plans.get(o.id)
         cross = world.time_at(o.mark_cm + cfg.jets.distance_cm)

@@ -59,6 +59,10 @@ class DetectConfig:
     # sees only the rim of a dark object on a belt of its colour, the rim is thin too, and on
     # our tuning looks it lost more objects than it removed marks (docs/detection.md).
     drop_thin: bool = False
+    # A blob lit as the belt is lit (its lightness over the belt's, fitted by a smooth surface,
+    # varies across it by less than this share) is paint or a seam, not a 3D body: produce is
+    # shaded. 0 turns the test off (docs/detection.md, "Flat as paint").
+    min_shading: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -396,6 +400,7 @@ def _detect(t: Table) -> DetectConfig:
             "split_min_solidity", d.split_min_solidity, minval=0.0, maxval=1.0
         ),
         drop_thin=t.getbool("drop_thin", d.drop_thin),
+        min_shading=t.getfloat("min_shading", d.min_shading, minval=0.0, maxval=0.5),
     )
     t.check_unused()
     return cfg

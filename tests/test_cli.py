@@ -64,6 +64,8 @@ def test_check_config_good_and_bad(tmp_path, sim_minute):
     one_line_error(vegbot("check-config", str(bad)), 78, "cameras.fps", "0 is out of range (0..240")
     bad.write_text((sim_minute / "scene.toml").read_text() + "\n[detect]\nhistroy = 5\n")
     one_line_error(vegbot("check-config", str(bad)), 78, "detect.histroy: unknown key")
+    bad.write_text((sim_minute / "scene.toml").read_text() + "\n[detect]\nmin_shading = 0.8\n")
+    one_line_error(vegbot("check-config", str(bad)), 78, "detect.min_shading: 0.8 is out of range")
 
 
 def test_replay_with_a_missing_video(tmp_path, sim_minute):

@@ -28,6 +28,13 @@ MIN_CONTRAST_SPREADS = 3.0
 BAND_SHARE = 0.5
 # The rest of the line must be this share of the belt's width at least, or it says nothing.
 BAND_MIN_REST = 0.25
+# The shading test ([detect] min_shading) looks at a blob's inside only, this many detector
+# pixels in from its outline (the outline blends with the belt), smoothed over about as much
+# (the smooth fit should follow light, not grain, stains or noise), and judges nothing with
+# fewer inner pixels than this (too few to fit a surface of six terms).
+SHADING_INSET = 2.0
+SHADING_SMOOTH = 1.5
+SHADING_MIN_PIXELS = 12
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,7 @@ class DetectStats:
     faint: int = 0  # blobs dropped as no more than the belt's own marks (stains, seams, grain)
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
     bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
+    flat: int = 0  # blobs dropped as lit exactly as the belt is (paint, seams), no 3D body
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
@@ -229,6 +237,45 @@ class Detector:
         power = float(own @ own)
         return float(rest @ own) / power if power > 0 else 0.0
 
+    def _shading(self, piece: np.ndarray, x: int, y: int, small: np.ndarray) -> float:
+        """How much a blob's light varies across it, relative to the belt's light there: the
+        spread of a smooth (quadratic) surface fitted to its lightness over the belt model's,
+        as a share of their mean. A 3D body turns its surface from the light towards its rim
+        (Lambert: a quarter turn away loses a third of the light), so produce is shaded; paint,
+        a seam or a stain lies flat on the belt and is lit exactly as the belt is, whatever the
+        light, the vignetting or the belt's colour. Its grain and worn patches are not a smooth
+        surface and hardly move the fit. inf where the blob has too little inside to tell."""
+        if self.belt.mean is None:
+            return math.inf
+        h, w = piece.shape
+        pad = math.ceil(3 * SHADING_SMOOTH)
+        sh, sw = small.shape[:2]
+        x0, y0 = max(0, x - pad), max(0, y - pad)
+        x1, y1 = min(sw, x + w + pad), min(sh, y + h + pad)
+        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        inside[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = piece
+        depth = cv2.distanceTransform(
+            cv2.copyMakeBorder(inside, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0), cv2.DIST_L2, 3
+        )[1:-1, 1:-1]
+        ys, xs = np.nonzero(depth >= SHADING_INSET)
+        if len(ys) < SHADING_MIN_PIXELS:
+            return math.inf
+        grey = cv2.cvtColor(small[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
+        # The belt's mean on the detector's pixels (its grid is every other pixel).
+        gy = np.minimum(np.arange(y0, y1) // 2, self.belt.shape[0] - 1)
+        gx = np.minimum(np.arange(x0, x1) // 2, self.belt.shape[1] - 1)
+        belt = cv2.cvtColor(self.belt.mean[np.ix_(gy, gx)], cv2.COLOR_BGR2GRAY)
+        smooth = (0, 0)
+        ratio = (cv2.GaussianBlur(grey, smooth, SHADING_SMOOTH)[ys, xs]
+                 / np.maximum(cv2.GaussianBlur(belt, smooth, SHADING_SMOOTH)[ys, xs], 4.0))
+        scale = max(1.0, float(depth.max()))
+        u = (xs - xs.mean()) / scale
+        v = (ys - ys.mean()) / scale
+        terms = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], axis=1)
+        coef, *_ = np.linalg.lstsq(terms, ratio, rcond=None)
+        fit = terms @ coef
+        return float(np.std(fit) / max(float(np.mean(fit)), 1e-3))
+
     def _thin(self, piece: np.ndarray) -> bool:
         """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
         seam's edge or a streak travels with the belt, but no fruit or vegetable is that thin."""
@@ -258,6 +305,10 @@ class Detector:
                 continue
             if ready and self._in_band(piece, x, y):
                 self.stats.bands += 1
+                continue
+            if (ready and self.cfg.min_shading > 0 and not self._at_border(piece, x, y)
+                    and self._shading(piece, x, y, small) < self.cfg.min_shading):
+                self.stats.flat += 1
                 continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):
                 blob = self._blob(part, x, y, small[y : y + h, x : x + w])

@@ -60,9 +60,11 @@ class DetectConfig:
     # our tuning looks it lost more objects than it removed marks (docs/detection.md).
     drop_thin: bool = False
     # A blob lit as the belt is lit (its lightness over the belt's, fitted by a smooth surface,
-    # varies across it by less than this share) is paint or a seam, not a 3D body: produce is
-    # shaded. 0 turns the test off (docs/detection.md, "Flat as paint").
-    min_shading: float = 0.02
+    # varies across it by less than this share) is paint or a seam, not a 3D body. Off (0) by
+    # default: under overhead light with little relief produce is that flat too (a cucumber at
+    # 0.010-0.019 on one tuning look); 0.02 removed seams and paint elsewhere (docs/detection.md,
+    # "Flat as paint").
+    min_shading: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Small hand-made frames for unit tests: discs and ellipses (shaded bodies, or flat paint) on a
+"""Small hand-made frames for unit tests: discs (flat paint, or shaded bodies) and ellipses on a
 lightly textured belt."""
 
 from __future__ import annotations
@@ -15,39 +15,38 @@ def belt(seed: int = 0, level: int = 90) -> np.ndarray:
     return np.dstack([grey] * 3)
 
 
-# Produce is a 3D body: lit from above, its surface turns away from the light towards the rim
-# (Lambert), so its brightness falls from the top to this share of it at the outline. Paint on the
-# belt (flat=True) is lit as the belt is.
+def disc(img: np.ndarray, cx: float, cy: float, r: float, colour=(0, 0, 200),
+         shaded: bool = False) -> np.ndarray:
+    """A flat disc of paint, or (shaded) a round body lit from above."""
+    if shaded:
+        shape = np.zeros(img.shape[:2], np.uint8)
+        cv2.circle(shape, (int(cx * 16), int(cy * 16)), int(r * 16), 255, -1, cv2.LINE_AA, shift=4)
+        yy, xx = np.mgrid[: img.shape[0], : img.shape[1]]
+        depth = 1 - ((xx - cx) ** 2 + (yy - cy) ** 2) / max(r * r, 1e-6)
+        return _body(img, shape, depth, colour)
+    out = img.copy()
+    cv2.circle(out, (int(cx * 16), int(cy * 16)), int(r * 16), colour, -1, cv2.LINE_AA, shift=4)
+    return out
+
+
+# A 3D body lit from above turns its surface away from the light towards its rim (Lambert), so
+# its brightness falls from its top to this share of it at the outline.
 RIM_LIGHT = 0.6
 
 
-def _body(img: np.ndarray, shape: np.ndarray, depth: np.ndarray, colour, flat: bool) -> np.ndarray:
-    """img with a body drawn in: shape the anti-aliased outline (0-1), depth 1 at the top of the
-    body and 0 at its outline."""
-    light = 1.0 if flat else RIM_LIGHT + (1 - RIM_LIGHT) * np.sqrt(np.clip(depth, 0.0, 1.0))
-    paint = np.asarray(colour, np.float32)[None, None, :] * np.atleast_3d(light)
+def _body(img: np.ndarray, shape: np.ndarray, depth: np.ndarray, colour) -> np.ndarray:
+    """img with a body drawn in: shape its anti-aliased outline (0-255), depth 1 at the top of
+    the body and 0 at its outline."""
+    light = RIM_LIGHT + (1 - RIM_LIGHT) * np.sqrt(np.clip(depth, 0.0, 1.0))
+    paint = np.asarray(colour, np.float32)[None, None, :] * light[..., None]
     a = shape[..., None].astype(np.float32) / 255
     return np.clip(img * (1 - a) + paint * a, 0, 255).astype(np.uint8)
 
 
-def disc(img: np.ndarray, cx: float, cy: float, r: float, colour=(0, 0, 200),
-         flat: bool = False) -> np.ndarray:
-    shape = np.zeros(img.shape[:2], np.uint8)
-    cv2.circle(shape, (int(cx * 16), int(cy * 16)), int(r * 16), 255, -1, cv2.LINE_AA, shift=4)
-    yy, xx = np.mgrid[: img.shape[0], : img.shape[1]]
-    depth = 1 - ((xx - cx) ** 2 + (yy - cy) ** 2) / max(r * r, 1e-6)
-    return _body(img, shape, depth, colour, flat)
-
-
-def ellipse(img, cx, cy, a, b, angle, colour=(0, 200, 200), flat: bool = False) -> np.ndarray:
-    shape = np.zeros(img.shape[:2], np.uint8)
-    cv2.ellipse(shape, ((cx, cy), (2 * a, 2 * b), angle), 255, -1, cv2.LINE_AA)
-    yy, xx = np.mgrid[: img.shape[0], : img.shape[1]]
-    t = np.deg2rad(angle)
-    u = (xx - cx) * np.cos(t) + (yy - cy) * np.sin(t)
-    v = -(xx - cx) * np.sin(t) + (yy - cy) * np.cos(t)
-    depth = 1 - (u / a) ** 2 - (v / b) ** 2
-    return _body(img, shape, depth, colour, flat)
+def ellipse(img, cx, cy, a, b, angle, colour=(0, 200, 200)) -> np.ndarray:
+    out = img.copy()
+    cv2.ellipse(out, ((cx, cy), (2 * a, 2 * b), angle), colour, -1, cv2.LINE_AA)
+    return out
 
 
 def write_video(path, frames, fps: float = 30.0) -> None:

@@ -146,20 +146,23 @@ def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_be
 def test_flat_paint_is_not_an_object_but_a_shaded_body_of_its_colour_is():
     # A painted dot on the belt is lit exactly as the belt around it is; a fruit of the same
     # size and colour is a 3D body, darker towards its rim. Only the body is an object.
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
-    frame = disc(disc(bg, 200, 240, 40, flat=True), 450, 240, 40)
+    frame = disc(disc(bg, 200, 240, 40), 450, 240, 40, shaded=True)
     blobs = det.detect(frame, learn=False)
     assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
     assert det.stats.flat == 1
     # Paint at the view's border is not judged: an object coming into view may show too little.
-    (edge,) = det.detect(disc(bg, 10, 240, 40, flat=True), learn=False)
+    (edge,) = det.detect(disc(bg, 10, 240, 40), learn=False)
     assert edge.clipped
 
 
-def test_the_flat_test_can_be_turned_off():
-    det = Detector(DetectConfig(min_shading=0.0), (640, 480), None, PPC)
+def test_the_flat_test_is_off_by_default():
+    # Under diffuse or overhead light with little relief, produce can be shaded as little as
+    # paint (docs/detection.md): off, a flat disc is an object like any other.
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
-    assert len(det.detect(disc(bg, 200, 240, 40, flat=True), learn=False)) == 1
+    assert len(det.detect(disc(bg, 200, 240, 40), learn=False)) == 1
+    assert det.stats.flat == 0

@@ -65,6 +65,10 @@ class DetectConfig:
     # 0.010-0.019 on one tuning look); 0.02 removed seams and paint elsewhere (docs/detection.md,
     # "Flat as paint").
     min_shading: float = 0.0
+    # MOG2 reads a body darker than the belt at the belt's hue (a plum on a purple belt) as
+    # certain foreground and shadow interleaved, with no solid certain part: such a region is a
+    # candidate body, judged by the usual tests (docs/detection.md, "Faint bodies").
+    faint_bodies: bool = True
 
 
 @dataclass(frozen=True)
@@ -403,6 +407,7 @@ def _detect(t: Table) -> DetectConfig:
         ),
         drop_thin=t.getbool("drop_thin", d.drop_thin),
         min_shading=t.getfloat("min_shading", d.min_shading, minval=0.0, maxval=0.5),
+        faint_bodies=t.getbool("faint_bodies", d.faint_bodies),
     )
     t.check_unused()
     return cfg

@@ -61,6 +61,8 @@ def test_scene_contract_loads_with_paper_defaults(tmp_path):
          "detect.min_shading: 0.8 is out of range 0..0.5"),
         (("[belt]", "[detect]\nmin_shading = -0.1\n[belt]"),
          "detect.min_shading: -0.1 is out of range 0..0.5"),
+        (("[belt]", "[detect]\nfaint_bodies = 1\n[belt]"),
+         "detect.faint_bodies: 1 is not true or false"),
         (("[belt]", "[track]\nmin_hits = true\n[belt]"),
          "track.min_hits: true (a boolean) is not an integer 1..300"),
         (("[belt]", "[observe]\ntolerence = 1\n[belt]"), "observe.tolerence: unknown key"),

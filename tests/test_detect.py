@@ -166,3 +166,31 @@ def test_the_flat_test_is_off_by_default():
     warm(det, bg)
     assert len(det.detect(disc(bg, 200, 240, 40), learn=False)) == 1
     assert det.stats.flat == 0
+
+
+def _mog2_reading(shape=(240, 320)) -> np.ndarray:
+    """What MOG2 might return on the detector's image: 0 belt, 127 shadow, 255 certain."""
+    return np.zeros(shape, np.uint8)
+
+
+def test_a_body_mog2_is_torn_over_is_a_candidate_but_a_cast_shadow_and_a_stain_are_not():
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    fg = _mog2_reading()
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[:240, :320]
+    # A plum on a purple belt: over its whole disc MOG2 says shadow, with certain speckles.
+    plum = (xx - 60) ** 2 + (yy - 120) ** 2 <= 20**2
+    fg[plum] = np.where(rng.random(plum.sum()) < 0.35, 255, 127)
+    # A solid body with its cast shadow beside it.
+    body = (xx - 160) ** 2 + (yy - 120) ** 2 <= 20**2
+    fg[((xx - 172) ** 2 + (yy - 128) ** 2 <= 22**2) & ~body] = 127
+    fg[body] = 255
+    # A stain of the belt's hue: shadow with a rare certain pixel.
+    stain = (xx - 260) ** 2 + (yy - 120) ** 2 <= 20**2
+    fg[stain] = np.where(rng.random(stain.sum()) < 0.03, 255, 127)
+    mask = det._clean(cv2.inRange(fg, 254, 255))
+    bodies = det._faint_bodies(fg, mask)
+    n, _, stats, centres = cv2.connectedComponentsWithStats(bodies)
+    assert n == 2  # background and the plum only
+    assert abs(centres[1][0] - 60) <= 1 and abs(centres[1][1] - 120) <= 1
+    assert stats[1][4] >= 0.9 * plum.sum()  # filled, not speckles

@@ -35,6 +35,10 @@ BAND_MIN_REST = 0.25
 SHADING_INSET = 2.0
 SHADING_SMOOTH = 1.5
 SHADING_MIN_PIXELS = 12
+# A region MOG2 calls foreground or shadow is a faint body when at least this share of it is
+# certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
+# beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.
+FAINT_CERTAIN_SHARE = 0.15
 
 
 @dataclass(frozen=True)
@@ -157,11 +161,9 @@ class Detector:
         fg = self.mog.apply(small, learningRate=-1 if learn else 0)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
-        mask = cv2.bitwise_and(mask, self.roi_mask)
-        if self._open is not None:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
-        if self._close is not None:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
+        mask = self._clean(cv2.bitwise_and(mask, self.roi_mask))
+        if self.cfg.faint_bodies:
+            mask = cv2.bitwise_or(mask, self._faint_bodies(fg, mask))
         coarse = self.belt.coarse(small)
         dist = self.belt.distance(coarse)
         ready = self.belt.frames > 1
@@ -175,6 +177,36 @@ class Detector:
         if learn:
             self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
+
+    def _clean(self, mask: np.ndarray) -> np.ndarray:
+        if self._open is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
+        if self._close is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
+        return mask
+
+    def _faint_bodies(self, fg: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Regions of MOG2 foreground or shadow (fg >= 127), cleaned and filled, that hold
+        scattered certain foreground (FAINT_CERTAIN_SHARE) but less than a blob's worth of it
+        in the cleaned mask: where MOG2 is torn between the two over a whole body."""
+        region = self._clean(cv2.bitwise_and(cv2.inRange(fg, 100, 255), self.roi_mask))
+        bodies = np.zeros_like(mask)
+        if not region.any():
+            return bodies
+        certain = cv2.bitwise_and(cv2.inRange(fg, 250, 255), self.roi_mask)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=8)
+        for i in range(1, n):
+            x, y, w, h, area = (int(v) for v in stats[i])
+            if area < self.min_area_small:
+                continue
+            piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
+            if int((piece & (mask[y : y + h, x : x + w] > 0)).sum()) >= self.min_area_small:
+                continue  # a solid body is there already; its shadow is no body
+            if (piece & (certain[y : y + h, x : x + w] > 0)).sum() < FAINT_CERTAIN_SHARE * area:
+                continue
+            contours, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            cv2.drawContours(bodies[y : y + h, x : x + w], contours, -1, 255, -1)
+        return bodies
 
     def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
         """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""

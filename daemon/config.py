@@ -67,8 +67,9 @@ class DetectConfig:
     min_shading: float = 0.0
     # MOG2 reads a body darker than the belt at the belt's hue (a plum on a purple belt) as
     # certain foreground and shadow interleaved, with no solid certain part: such a region is a
-    # candidate body, judged by the usual tests (docs/detection.md, "Faint bodies").
-    faint_bodies: bool = True
+    # candidate body, judged by the usual tests. Off by default: on a marked light belt it takes
+    # marks in too, and it moved one label on two geometry clips (docs/detection.md).
+    faint_bodies: bool = False
 
 
 @dataclass(frozen=True)

@@ -174,7 +174,7 @@ def _mog2_reading(shape=(240, 320)) -> np.ndarray:
 
 
 def test_a_body_mog2_is_torn_over_is_a_candidate_but_a_cast_shadow_and_a_stain_are_not():
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    det = Detector(DetectConfig(faint_bodies=True), (640, 480), None, PPC)
     fg = _mog2_reading()
     rng = np.random.default_rng(1)
     yy, xx = np.mgrid[:240, :320]

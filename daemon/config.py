@@ -59,6 +59,17 @@ class DetectConfig:
     # sees only the rim of a dark object on a belt of its colour, the rim is thin too, and on
     # our tuning looks it lost more objects than it removed marks (docs/detection.md).
     drop_thin: bool = False
+    # A blob lit as the belt is lit (its lightness over the belt's, fitted by a smooth surface,
+    # varies across it by less than this share) is paint or a seam, not a 3D body. Off (0) by
+    # default: under overhead light with little relief produce is that flat too (a cucumber at
+    # 0.010-0.019 on one tuning look); 0.02 removed seams and paint elsewhere (docs/detection.md,
+    # "Flat as paint").
+    min_shading: float = 0.0
+    # MOG2 reads a body darker than the belt at the belt's hue (a plum on a purple belt) as
+    # certain foreground and shadow interleaved, with no solid certain part: such a region is a
+    # candidate body, judged by the usual tests. Off by default: on a marked light belt it takes
+    # marks in too, and it moved one label on two geometry clips (docs/detection.md).
+    faint_bodies: bool = False
 
 
 @dataclass(frozen=True)
@@ -396,6 +407,8 @@ def _detect(t: Table) -> DetectConfig:
             "split_min_solidity", d.split_min_solidity, minval=0.0, maxval=1.0
         ),
         drop_thin=t.getbool("drop_thin", d.drop_thin),
+        min_shading=t.getfloat("min_shading", d.min_shading, minval=0.0, maxval=0.5),
+        faint_bodies=t.getbool("faint_bodies", d.faint_bodies),
     )
     t.check_unused()
     return cfg

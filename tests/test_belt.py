@@ -142,3 +142,42 @@ def test_one_object_on_a_slow_belt_at_a_high_frame_rate_keeps_the_speed():
     # learned from a lone object's innovations it ended at 0.46 cm/s and 20 % of the travel.
     assert float(np.median(speeds[90:])) == pytest.approx(speed, abs=1.0)
     assert 0.85 <= belt.travel(1 / fps, 899 / fps) / (speed * 898 / fps) <= 1.1
+
+
+def _lone_object(belt: BeltMotion, error_cm: list[float], speed: float = 45.0) -> list[float]:
+    """One object tracked at a constant belt speed, its measured position off by error_cm[k] at
+    tick k; returns the true travel at each tick."""
+    def samples(k: int, v: float) -> list[float]:
+        return [v + (error_cm[k] - error_cm[k - 1]) * FPS] if k else [v]
+
+    return _drive(belt, [speed] * len(error_cm), samples)
+
+
+def test_a_position_off_for_one_frame_telescopes_in_the_odometer():
+    """A lone object's edge jumps ahead for a frame and settles a little behind: a sample beyond
+    the tolerance (held), then one inside it the other way. Integrating the first as predicted
+    while keeping the second put the odometer 0.47 cm behind the object for good; repeated on a
+    lone object jittering at the edge of the view it was 13 cm short in 1.8 s on the hard-case
+    clip, and the two touching objects that crossed then were called removed."""
+    jitter = np.random.default_rng(0).normal(0.0, 0.02, 60)  # a whole blob's centre
+    error = list(jitter + np.array([0.0] * 31 + [0.47] + [0.2] * 28))  # +14, then -8 cm/s
+    belt = BeltMotion(50.0)
+    true = _lone_object(belt, error)
+    seen = [t + e for t, e in zip(true, error, strict=True)]  # where the object was measured
+    for k in range(32, len(error)):
+        moved = belt.travel(30 / FPS, k / FPS)
+        assert moved == pytest.approx(seen[k] - seen[30], abs=1e-6)
+
+
+@pytest.mark.parametrize("sigma_cm", [0.15, 0.3])
+def test_one_object_with_a_jittering_edge_keeps_the_belt_travel(sigma_cm):
+    """A lone object's position noisy by sigma (a clipped blob's edge: 2-4 px at 12 px/cm), so its
+    samples scatter by 6-13 cm/s about 45 cm/s. Seeds 0-9 at 0.15 cm / 0.3 cm once ended at
+    18 % (seed 3: a parabola through the first five knots predicted a stop, and since speed-ups
+    were never confirmed the prediction never came back) and at 47 % (seed 8) of the travel."""
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        belt = BeltMotion(50.0)
+        true = _lone_object(belt, list(rng.normal(0.0, sigma_cm, 300)))
+        ratio = belt.travel(1 / FPS, 299 / FPS) / (true[299] - true[1])
+        assert 0.97 <= ratio <= 1.03, (seed, ratio)

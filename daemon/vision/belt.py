@@ -102,9 +102,10 @@ class BeltMotion:
         self._open: list[float] = []
         self._prior = nominal_cm_s
         self._prev: tuple[float, float | None] | None = None
-        # A lone sample unlike the prediction: (value, its deviation), the last tick's and this.
-        self._held: tuple[float, float] | None = None
-        self._held_next: tuple[float, float] | None = None
+        # A tick off the prediction, held: (its sample, its deviation, the first tick of the run
+        # of ticks held off the same way), the last tick's and this one's.
+        self._held: tuple[float, float, float] | None = None
+        self._held_next: tuple[float, float, float] | None = None
         self._residuals: deque[float] = deque(maxlen=200)
         self._noise = 0.0
         self._fit_rms: deque[float] = deque(maxlen=300)  # residual of each tick's full fit
@@ -178,17 +179,31 @@ class BeltMotion:
             v: float | None = statistics.fmean(moved)
         elif near and (len(moved) < 3 or len(near) >= len(moved)):
             v = statistics.fmean(near)
-        elif held is not None and (m - p) * held[1] > 0 and abs(m) < abs(p):
+            # A sample is the difference of two positions. One position off in one frame (a
+            # blob's edge or centre jittering) shows as a deviation and then its opposite, and
+            # over the two ticks the object moved with the belt: the held tick was noise, not a
+            # jump, and is integrated at its sample, so the odometer telescopes as it does for
+            # the samples it takes. Dropped, it was replaced by the prediction while the
+            # opposite half was kept: on one object's noisy samples the odometer (and the
+            # speed fit on it) ratcheted away from the belt, 13 cm in the 0.6 s gap after a
+            # lone object jittering at the edge of the view.
+            use_held = held is not None and abs(held[1] + v - p) <= tol < abs(held[1])
+        elif held is not None and (m - p) * held[1] > 0 and (
+                abs(m) < abs(p) or self._t[-1] - held[2] >= self._fit_s):
             # Two ticks in a row off the prediction the same way, slower: the belt stopped or
             # slowed hard (a jostle, a merge or a split is a one-off jump). The held tick is
             # integrated at its sample. A drive does not jump faster (it ramps, within the
-            # tolerance), so a lone object seen faster than that is not the belt.
+            # tolerance), so a lone object seen faster than that for a few frames is not the
+            # belt; seen so for as long as a speed fit spans, the estimate is what is wrong (a
+            # slowdown wrongly confirmed, a fit bent by noise), and without this the prediction
+            # never came back: one object on the belt, and its samples were refused for good.
             v, use_held = statistics.fmean(moved or s), True
         else:
             v = None  # off the prediction, and not by most: wait for the next tick
         self._integrate(v, use_held)
         if v is None:
-            self._held_next = (m, m - p)
+            same_way = held is not None and (m - p) * held[1] > 0
+            self._held_next = (m, m - p, held[2] if held is not None and same_way else self._t[-1])
             self._rejected_open = len(s)
             return
         self._held_next = None
@@ -250,8 +265,12 @@ class BeltMotion:
                 first = False
             if rms <= usual:
                 a = 2.0 * float(coef[0])
+                # Until the samples' scatter is known (10 residuals), no acceleration: the
+                # residual of a parabola through the first few knots says little of their
+                # noise, and on one object's samples it bent the speed to a stop, or below zero.
+                known = len(self._residuals) >= 10
                 cov = rms * rms * np.linalg.pinv(quad.T @ quad)
-                if abs(a) <= 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
+                if not known or abs(a) <= 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
                     line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
                     self.speed_cm_s, self.accel_cm_s2, self._reach_s = float(line[0]), 0.0, 0.0
                 else:

@@ -127,8 +127,19 @@ class Observer:
 
     def update(self, frame: int, t: float) -> list[Label]:
         """Labels that can be called now (frame/t: the posterior frame being processed)."""
-        labels = []
+        labels: list[Label] = []
         confirmed = self.belt.confirmed_odometer()
+        guesses = len(self.belt.guessed) + 1
+        while len(self.belt.guessed) < guesses:
+            # A match that settles a guessed span (see _label) may make the objects before it
+            # due: judge them again in this pass. Each round settles at least one span.
+            guesses = len(self.belt.guessed)
+            labels += self._judge(frame, t)
+        self._prune(confirmed)
+        return labels
+
+    def _judge(self, frame: int, t: float) -> list[Label]:
+        labels = []
         for a in sorted(self.pending, key=lambda tr: tr.mark_cm):
             match, moved = self._match(a)
             if match is not None:
@@ -141,7 +152,6 @@ class Observer:
                     self.stats.blind += 1
                     continue
                 labels.append(self._label(a, True, frame, t, None, False))
-        self._prune(confirmed)
         return labels
 
     def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
@@ -261,6 +271,14 @@ class Observer:
                 self.stats.moved += 1
             else:
                 self._offsets.append(match.track.mark_cm - self.distance_cm - a.mark_cm)
+                if self._distance(a, match.track) <= self.cfg.tolerance * a.radius_cm:
+                    # Found where the odometer put it: across any gap in the measurements
+                    # between its two views the belt ran as guessed (had it stood, the object
+                    # would be late by the stand). Those spans stop delaying the verdicts on
+                    # the objects before it; else a removed object that crossed before a gap
+                    # waited the whole guessed travel more, and at the end of a recording
+                    # went unlabelled.
+                    self.belt.settle_guesses(a.mark_cm, match.track.mark_cm)
         return Label(a, removed, frame, t, None if match is None else match.track, moved)
 
     def _prune(self, confirmed: float) -> None:

@@ -180,3 +180,30 @@ def test_an_object_between_the_views_through_an_unseen_stop_is_found_after_it():
     obs.add_posterior(summary(2, "posterior", 90.0 + guess + 0.5, across=2.3))
     labels, _ = drive(belt, obs, 0.5, t0=t)
     assert [(e["track"], e["removed"], e["posterior_track"]) for e in labels] == [(1, False, 2)]
+
+
+def test_a_kept_object_found_where_travel_put_it_across_a_gap_settles_the_guess():
+    # Both views empty for 0.6 s: the odometer's 30 cm then are a guess, and an object that
+    # crossed the anterior view before it waits 30 cm more before it can be called removed
+    # (the belt may have stood). A kept object seen on both sides of the gap, found where
+    # travel put it, shows that the belt ran: the removed one is called at once, not 30 cm
+    # later (at the end of a recording: not left unlabelled).
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(summary(1, "anterior", 0.0))  # the worker takes it
+    obs.add_anterior(replace(summary(2, "anterior", 20.0, across=5.0), first_frame=30,
+                             last_frame=31))
+    _, t = drive(belt, obs, 1.0)
+    for _ in range(18):
+        t += 1 / 30
+        belt.advance(t, [])
+    # Measured again; object 2 crosses the posterior view centre where travel puts it.
+    labels, t = drive(belt, obs, 1.2, t0=t)
+    assert belt.guessed_cm(0.0, 1e9) > 25.0
+    # 1 would be due after 90 + 26.7 + 3 + 15 cm, but waits for the guess too
+    assert 134.7 < belt.confirmed_odometer() < 134.7 + 25.0
+    assert labels == []
+    obs.add_posterior(summary(3, "posterior", 110.5, across=5.2))
+    labels, _ = drive(belt, obs, 1 / 30, t0=t)
+    assert sorted((e["track"], e["removed"]) for e in labels) == [(1, True), (2, False)]
+    assert belt.guessed_cm(0.0, 1e9) == 0.0

@@ -349,5 +349,12 @@ class BeltMotion:
         measurements (a guess that may be off by up to itself: the belt may have stood)."""
         return sum(max(0.0, min(b, to_cm) - max(a, from_cm)) for a, b in self.guessed)
 
+    def settle_guesses(self, from_cm: float, to_cm: float) -> None:
+        """The travel between two readings was measured after all (an object seen on both sides,
+        where the odometer put it): the guessed spans within them were right, no longer guesses."""
+        kept = [(a, b) for a, b in self.guessed if not (from_cm <= a and b <= to_cm)]
+        self.guessed.clear()
+        self.guessed.extend(kept)
+
     def travel(self, t0: float, t1: float) -> float:
         return self.odometer(t1) - self.odometer(t0)

@@ -87,6 +87,7 @@ class CropConfig:
 
 
 AGGREGATES = ("mean", "logit", "max")
+COLOUR_INPUTS = ("rgb", "centred", "rgb+centred")
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,10 @@ class LearnConfig:
     # The second pooling over the whole crop (max and mean per channel) instead of 2x2: the net
     # then looks for features anywhere, not at places, and cannot memorise objects by layout.
     global_pool: bool = False
+    # What the net sees of a crop's colour (daemon/learn/net.py ColourInput): "rgb", "centred"
+    # (each pixel minus its object's mean colour: a bruise is a departure from the object's
+    # own colour, whatever the kind) or "rgb+centred" (both, six channels).
+    input_colour: str = "rgb"
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay
@@ -446,6 +451,7 @@ def _learn(t: Table) -> LearnConfig:
         conv2=t.getint("conv2", d.conv2, minval=1, maxval=512),
         fc=t.getint("fc", d.fc, minval=1, maxval=4096),
         global_pool=t.getbool("global_pool", d.global_pool),
+        input_colour=t.getstr("input_colour", d.input_colour, choices=COLOUR_INPUTS),
         batch=t.getint("batch", d.batch, minval=1, maxval=1024),
         lr=t.getfloat("lr", d.lr, above=0.0, maxval=1.0),
         beta=t.getfloat("beta", d.beta, minval=0.0, maxval=0.9999),

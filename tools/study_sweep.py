@@ -71,8 +71,10 @@ def _pool(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--clip", action="append", required=True, metavar="DIR:REC:EVENTS")
-    p.add_argument("--variant", action="append", required=True)
+    p.add_argument("--clip", action="append", default=[], metavar="DIR:REC:EVENTS")
+    p.add_argument("--variant", action="append", default=[])
+    p.add_argument("--rows", action="append", default=[], metavar="JSON",
+                   help="pooled rows of an earlier --json, shown and plotted first")
     p.add_argument("--after-minute", type=float, default=10.0)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--json", help="write the pooled rows here")
@@ -81,11 +83,18 @@ def main(argv: list[str] | None = None) -> int:
     clips = [tuple(c.split(":")) for c in args.clip]
     if any(len(c) != 3 for c in clips):
         p.error("--clip takes DIR:REC:EVENTS")
+    if args.variant and not clips:
+        p.error("--variant needs at least one --clip")
+    pooled: list[dict[str, Any]] = []
+    for path in args.rows:
+        pooled += json.loads(Path(path).read_text())
     with ProcessPoolExecutor(args.jobs) as ex:
         futures = {(v, c): ex.submit(_one, c, v, args.after_minute)  # type: ignore[arg-type]
                    for v in args.variant for c in clips}
         rows = {k: f.result() for k, f in futures.items()}
-    pooled = [_pool([rows[(v, c)] for c in clips]) for v in args.variant]  # type: ignore[index]
+    pooled += [_pool([rows[(v, c)] for c in clips]) for v in args.variant]  # type: ignore[index]
+    if not pooled:
+        p.error("nothing to show: give --clip and --variant, or --rows")
     print(f"{'variant':<48} {'judged':>6} {'acc':>7} {'recall':>7} {'prec':>7} {'ECE':>6} "
           f"{'ms/step':>8} {'CPU/s':>6} {'ms/obj':>7}")
     for r in pooled:
@@ -100,20 +109,25 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _plot(rows: list[dict[str, Any]], out: str) -> None:
+    """The frontier: accuracy against the trainer's CPU per belt-second (left) and against
+    ONNX Runtime's time per object (right), one labelled point per variant."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7.0, 4.5), dpi=100)
+    fig = Figure(figsize=(10.0, 4.5), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for r in rows:
-        ax.scatter(r["cpu_per_belt_s"], 100 * r["accuracy"], s=25)
-        ax.annotate(r["variant"], (r["cpu_per_belt_s"], 100 * r["accuracy"]), fontsize=6,
-                    xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("trainer CPU-seconds per belt-second")
-    ax.set_ylabel("accuracy against the task, %")
-    ax.set_title("subtle task: accuracy against cost")
-    ax.grid(alpha=0.3)
+    panels = (("cpu_per_belt_s", "trainer CPU-seconds per belt-second"),
+              ("ms_object", "inference ms per object (ONNX Runtime)"))
+    for i, (key, label) in enumerate(panels):
+        ax = fig.add_subplot(1, 2, i + 1)
+        for r in rows:
+            ax.scatter(r[key], 100 * r["accuracy"], s=25)
+            ax.annotate(r["variant"], (r[key], 100 * r["accuracy"]), fontsize=6,
+                        xytext=(3, 3), textcoords="offset points")
+        ax.set_xlabel(label)
+        ax.set_ylabel("accuracy against the task, %")
+        ax.grid(alpha=0.3)
+    fig.suptitle("subtle task: accuracy against cost")
     fig.tight_layout()
     fig.savefig(out)
 

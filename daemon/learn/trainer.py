@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from daemon.config import LearnConfig
+from daemon.config import COLOUR_INPUTS, LearnConfig
 from daemon.errors import DataError
 from daemon.learn.export import parity, to_onnx
 from daemon.learn.memory import TrainingMemory
@@ -244,7 +244,11 @@ class Trainer:
 
     def _shape(self) -> tuple[int, ...]:
         c = self.cfg
-        return (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
+        shape = (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
+        # The colour input joins the shape only when it is not plain rgb, so checkpoints written
+        # before input_colour existed (all rgb) still resume.
+        colour = COLOUR_INPUTS.index(c.input_colour)
+        return shape + (colour,) if colour else shape
 
     def save_checkpoint(self, memory: bool = True) -> list[Path]:
         """Weights, optimiser, counters, random state and the iota buffer in checkpoint.pt (a
@@ -318,7 +322,8 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: checkpoint is format {ck.get('format')} for a net of shape "
                 f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
-                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool)"
+                f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool"
+                "[, input_colour: 1 centred, 2 rgb+centred])"
             )
         try:
             self.net.load_state_dict(ck["net"])

@@ -1,0 +1,137 @@
+"""[learn] input_colour: what the net sees of a crop's colour, the same in training and serving.
+
+The centring runs inside the net (daemon/learn/net.py ColourInput), so the exported ONNX model
+computes it itself from the raw crops the main process feeds it. These tests hold the two sides
+to one definition: a numpy reference of "each pixel minus its object's mean colour, black
+padding excluded", torch's version of it, and ONNX Runtime serving the exported model."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from daemon.config import LearnConfig
+from daemon.learn.net import ColourInput
+from daemon.learn.trainer import CheckpointError, Trainer
+from daemon.serve.infer import Predictor
+from daemon.serve.modelstore import ModelStore
+from daemon.serve.preprocess import to_nchw
+
+SIZE = 32
+VEGBOT = Path(sys.executable).parent / "vegbot"
+
+
+def fruit(rng: np.random.Generator, n: int, colour: tuple[int, int, int] | None = None,
+          spotted: bool = False) -> np.ndarray:
+    """Round fruit on black padding, as the crops are cut; a dark spot on the removed ones."""
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    out = np.zeros((n, SIZE, SIZE, 3), np.uint8)
+    for i in range(n):
+        body = (xx - 16) ** 2 + (yy - 16) ** 2 <= rng.uniform(9, 13) ** 2
+        base = np.array(colour if colour else rng.integers(60, 200, 3))
+        img = np.where(body[..., None], base + rng.normal(0, 6, (SIZE, SIZE, 3)), 0)
+        if spotted:
+            sx, sy = rng.uniform(11, 21, 2)
+            spot = ((xx - sx) ** 2 + (yy - sy) ** 2 <= 9) & body
+            img = np.where(spot[..., None], base * 0.4, img)
+        out[i] = np.clip(np.where(body[..., None], np.maximum(img, 1), 0), 0, 255)
+    return out
+
+
+def centred_reference(crops: np.ndarray) -> np.ndarray:
+    """N x S x S x 3 uint8 -> N x 3 x S x S: the documented definition, in numpy."""
+    x = crops.astype(np.float64)
+    mask = x.max(axis=3, keepdims=True) > 0
+    mean = (x * mask).sum(axis=(1, 2), keepdims=True) / np.maximum(mask.sum(axis=(1, 2),
+                                                                            keepdims=True), 1)
+    return ((x - mean) * mask * ColourInput.SCALE).transpose(0, 3, 1, 2)
+
+
+def trained(tmp_path: Path, colour: str, steps: int = 20) -> Trainer:
+    rng = np.random.default_rng(0)
+    cfg = replace(LearnConfig(), input_size=SIZE, conv1=8, conv2=16, fc=32, lr=1e-3,
+                  input_colour=colour)
+    trainer = Trainer(cfg, tmp_path)
+    for f in range(8):
+        trainer.add(f, f % 2 == 0, fruit(rng, 6, spotted=f % 2 == 0))
+    for _ in range(steps):
+        trainer.step(8)
+    return trainer
+
+
+def served(tmp_path: Path, trainer: Trainer) -> Predictor:
+    trainer.export()
+    predictor = Predictor(ModelStore(tmp_path / "models"))
+    predictor.refresh()
+    assert predictor.version == trainer.version
+    return predictor
+
+
+def test_the_nets_centring_is_the_documented_one() -> None:
+    crops = fruit(np.random.default_rng(1), 5)
+    x = torch.from_numpy(to_nchw(crops))
+    expected = centred_reference(crops)
+    got = ColourInput("centred")(x).numpy()
+    assert np.allclose(got, expected, atol=1e-5)
+    both = ColourInput("rgb+centred")(x).numpy()
+    assert both.shape[1] == 6
+    assert np.allclose(both[:, 3:], expected, atol=1e-5)
+    assert np.allclose(both[:, :3], to_nchw(crops) / 255.0 - 0.5, atol=1e-6)
+    assert np.all(got[:, :, 0, 0] == 0)  # the padding stays 0, whatever the object's colour
+
+
+@pytest.mark.parametrize("colour", ["centred", "rgb+centred"])
+def test_onnx_runtime_serves_what_torch_trained_on(tmp_path: Path, colour: str) -> None:
+    trainer = trained(tmp_path, colour)
+    predictor = served(tmp_path, trainer)
+    crops = fruit(np.random.default_rng(9), 6, spotted=True)
+    net = trainer.exportable().eval()
+    with torch.no_grad():
+        p_torch = torch.softmax(net(torch.from_numpy(to_nchw(crops))), 1)[:, 1].mean()
+    assert abs(predictor.predict(crops).p_remove - float(p_torch)) < 1e-5
+
+
+def test_the_key_changes_what_the_served_model_sees(tmp_path: Path) -> None:
+    """Centred, an object's overall colour does not reach the net: the same fruit in two colours
+    gets the same p_remove from the served model. With rgb it does not."""
+    rng = np.random.default_rng(4)
+    crops = fruit(rng, 4, colour=(90, 120, 150), spotted=True)
+    body = crops.max(axis=3, keepdims=True) > 0
+    recoloured = np.where(body, crops.astype(np.int16) + np.array([40, -30, 20]), 0).astype(
+        np.uint8)
+    assert recoloured.min() >= 0 and int(crops[body[..., 0]].min()) > 30  # no clipping above
+    p = {}
+    for colour in ("rgb", "centred"):
+        predictor = served(tmp_path / colour, trained(tmp_path / colour, colour))
+        p[colour] = (predictor.predict(crops).p_remove, predictor.predict(recoloured).p_remove)
+    assert abs(p["centred"][0] - p["centred"][1]) < 1e-5
+    assert abs(p["rgb"][0] - p["rgb"][1]) > 1e-3
+
+
+def test_a_checkpoint_for_another_colour_input_is_refused(tmp_path: Path) -> None:
+    trainer = trained(tmp_path, "rgb", steps=2)
+    trainer.save_checkpoint()
+    other = Trainer(replace(trainer.cfg, input_colour="centred"), tmp_path)
+    with pytest.raises(CheckpointError, match="input_colour"):
+        other.load_checkpoint()
+    assert Trainer(trainer.cfg, tmp_path).load_checkpoint()  # rgb, as before the key existed
+
+
+def test_a_bad_value_exits_78_naming_the_key(tmp_path: Path) -> None:
+    if not VEGBOT.exists():
+        pytest.skip("no vegbot console script in this venv")
+    cfg = tmp_path / "vegbot.toml"
+    cfg.write_text('[belt]\nspeed_cm_s = 50.0\n[cameras]\nfps = 30.0\ndistance_cm = 90.0\n'
+                   'px_per_cm = 12.0\n[cameras.anterior]\nsource = "a.mp4"\n'
+                   '[cameras.posterior]\nsource = "p.mp4"\n[learn]\ninput_colour = "hsv"\n')
+    r = subprocess.run([str(VEGBOT), "check-config", str(cfg)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 78, r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "learn.input_colour" in r.stderr
+    assert "hsv" in r.stderr

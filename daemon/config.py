@@ -107,8 +107,10 @@ class LearnConfig:
     global_pool: bool = False
     # What the net sees of a crop's colour (daemon/learn/net.py ColourInput): "rgb", "centred"
     # (each pixel minus its object's mean colour: a bruise is a departure from the object's
-    # own colour, whatever the kind) or "rgb+centred" (both, six channels).
-    input_colour: str = "rgb"
+    # own colour, whatever the kind) or "rgb+centred" (both, six channels). Centred by
+    # measurement (docs/learning.md, "The colour input"): +2.7 points on the subtle task, the
+    # kind tasks unchanged.
+    input_colour: str = "centred"
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay

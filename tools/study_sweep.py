@@ -114,21 +114,25 @@ def _plot(rows: list[dict[str, Any]], out: str) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10.0, 4.5), dpi=100)
+    fig = Figure(figsize=(11.0, 4.0 + 0.18 * len(rows)), dpi=100)
     FigureCanvasAgg(fig)
     panels = (("cpu_per_belt_s", "trainer CPU-seconds per belt-second"),
               ("ms_object", "inference ms per object (ONNX Runtime)"))
     for i, (key, label) in enumerate(panels):
         ax = fig.add_subplot(1, 2, i + 1)
-        for r in rows:
-            ax.scatter(r[key], 100 * r["accuracy"], s=25)
-            ax.annotate(r["variant"], (r[key], 100 * r["accuracy"]), fontsize=6,
+        for n, r in enumerate(rows, 1):
+            ax.scatter(r[key], 100 * r["accuracy"], s=25,
+                       label=f"{n}: {r['variant']} (recall {100 * r['recall']:.0f} %)")
+            ax.annotate(str(n), (r[key], 100 * r["accuracy"]), fontsize=8,
                         xytext=(3, 3), textcoords="offset points")
         ax.set_xlabel(label)
         ax.set_ylabel("accuracy against the task, %")
         ax.grid(alpha=0.3)
-    fig.suptitle("subtle task: accuracy against cost")
-    fig.tight_layout()
+    # Variant names are long and the points crowd: numbers on the points, names below.
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", fontsize=7, ncol=2, frameon=False)
+    fig.suptitle("accuracy against cost")
+    fig.tight_layout(rect=(0.0, 0.09 * (1 + len(rows) / 2) / 2, 1.0, 1.0))
     fig.savefig(out)
 
 

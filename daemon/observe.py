@@ -130,9 +130,9 @@ class Observer:
         labels = []
         confirmed = self.belt.confirmed_odometer()
         for a in sorted(self.pending, key=lambda tr: tr.mark_cm):
-            match, moved = self._match(a)
+            match, moved, at_travel = self._match(a)
             if match is not None:
-                labels.append(self._label(a, False, frame, t, match, moved))
+                labels.append(self._label(a, False, frame, t, match, moved, at_travel))
                 continue
             if self._due(a):
                 if self._unseen(a):
@@ -140,15 +140,17 @@ class Observer:
                     self.unlabelled.append(a)
                     self.stats.blind += 1
                     continue
-                labels.append(self._label(a, True, frame, t, None, False))
+                labels.append(self._label(a, True, frame, t, None, False, False))
         self._prune(confirmed)
         return labels
 
-    def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool]:
+    def _match(self, a: TrackSummary) -> tuple[_Posterior | None, bool, bool]:
         """The paper's match first: the nearest posterior object of the same colour within d of
         where belt travel puts this one. Once the object is due and none was there, one the
         worker's hands moved: within the moved tolerance, alike in size, shape and colour
-        together, the nearest in position and look combined."""
+        together, the nearest in position and look combined. The last of the three: whether
+        the match lay where belt travel puts the object (only such a match measures the
+        distance between the views)."""
         free = [
             p
             for p in self.posterior
@@ -156,12 +158,12 @@ class Observer:
         ]
         near = min(free, key=lambda p: self._distance(a, p.track), default=None)
         if near is not None and self._distance(a, near.track) <= self.cfg.tolerance * a.radius_cm:
-            return near, False
+            return near, False, True
         across_gap = self._across_gap(a, free)
         if across_gap is not None:
-            return across_gap, False
+            return across_gap, False, False
         if not self._due(a):
-            return None, False
+            return None, False, False
         moved = [
             (self._distance(a, p.track) / a.radius_cm + self._look_gap(a, p.track), i, p)
             for i, p in enumerate(free)
@@ -169,8 +171,8 @@ class Observer:
             and self._look_gap(a, p.track) <= 1.0
         ]
         if moved:
-            return min(moved, key=lambda c: c[:2])[2], True
-        return self._covering(a), False
+            return min(moved, key=lambda c: c[:2])[2], True, False
+        return self._covering(a), False, False
 
     def _guessed(self, a: TrackSummary) -> float:
         """Belt travel since the object's mark that was extrapolated through a gap in the
@@ -248,6 +250,7 @@ class Observer:
         t: float,
         match: _Posterior | None,
         moved: bool,
+        at_travel: bool,
     ) -> Label:
         self.pending.remove(a)
         self.stats.labels += 1
@@ -259,7 +262,13 @@ class Observer:
             match.claimed = True
             if moved:
                 self.stats.moved += 1
-            else:
+            if at_travel:
+                # Only a match where belt travel put the object measures the distance. One
+                # found across a gap in the measurements lies up to the guessed travel further
+                # on (the belt may have stood), and one inside a merged blob at its centre:
+                # taken in, a few of them moved the median by tens of cm, after which the
+                # strict match failed for every object (labelled removed) except strangers
+                # that happened to lie at the wrong offset, and those kept it wrong.
                 self._offsets.append(match.track.mark_cm - self.distance_cm - a.mark_cm)
         return Label(a, removed, frame, t, None if match is None else match.track, moved)
 

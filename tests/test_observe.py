@@ -180,3 +180,29 @@ def test_an_object_between_the_views_through_an_unseen_stop_is_found_after_it():
     obs.add_posterior(summary(2, "posterior", 90.0 + guess + 0.5, across=2.3))
     labels, _ = drive(belt, obs, 0.5, t0=t)
     assert [(e["track"], e["removed"], e["posterior_track"]) for e in labels] == [(1, False, 2)]
+
+
+def test_a_match_found_across_an_unseen_stop_does_not_move_the_distance_correction():
+    # The object found after an unseen stop lies the guessed travel (~300 cm) further on the
+    # odometer than belt travel puts it: that says nothing of the distance between the views.
+    # Learned as the distance correction, it made every later object, found where belt
+    # travel puts it, be called removed.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(summary(1, "anterior", 0.0, across=2.0))
+    _, t = drive(belt, obs, 1.0)
+    for _ in range(180):  # nothing measured for 6 s: extrapolated 300 cm, really ~0
+        t += 1 / 30
+        belt.advance(t, [])
+        obs.update(int(t * 30), t)
+    _, t = drive(belt, obs, 0.2, t0=t)
+    guess = belt.guessed_cm(0.0, belt.confirmed_odometer())
+    obs.add_posterior(summary(2, "posterior", 90.0 + guess + 0.5, across=2.3))
+    labels, t = drive(belt, obs, 0.5, t0=t)
+    assert [(e["track"], e["removed"]) for e in labels] == [(1, False)]
+    assert obs.offset_cm == pytest.approx(0.0)
+    mark = belt.confirmed_odometer()
+    obs.add_anterior(summary(3, "anterior", mark, across=-4.0))
+    obs.add_posterior(summary(4, "posterior", mark + 90.3, across=-4.1))
+    labels, _ = drive(belt, obs, 8.0, t0=t)
+    assert [(e["track"], e["removed"], e["posterior_track"]) for e in labels] == [(3, False, 4)]

@@ -118,10 +118,11 @@ class LearnConfig:
     global_pool: bool = False
     # What the net sees of a crop's colour (daemon/learn/net.py ColourInput): "rgb", "centred"
     # (each pixel minus its object's mean colour: a bruise is a departure from the object's
-    # own colour, whatever the kind) or "rgb+centred" (both, six channels). Centred by
-    # measurement (docs/learning.md, "The colour input"): +2.7 points on the subtle task, the
-    # kind tasks unchanged.
-    input_colour: str = "centred"
+    # own colour, whatever the kind) or "rgb+centred" (both, six channels). Both by default:
+    # the centred channels gain 2.7 points on the subtle task and 5.7 held out, and the rgb
+    # ones keep what centring throws away, an object's own colour (unripe green tomatoes
+    # among red ones differ in nothing else; docs/learning.md, "The colour input").
+    input_colour: str = "rgb+centred"
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay

@@ -99,7 +99,8 @@ def test_onnx_runtime_serves_what_torch_trained_on(tmp_path: Path, colour: str) 
 
 def test_the_key_changes_what_the_served_model_sees(tmp_path: Path) -> None:
     """Centred, an object's overall colour does not reach the net: the same fruit in two colours
-    gets the same p_remove from the served model. With rgb it does not."""
+    gets the same p_remove from the served model. With rgb, and with the default (both), it
+    does not: a task told by colour alone (unripe among ripe) stays learnable."""
     rng = np.random.default_rng(4)
     crops = fruit(rng, 4, colour=(90, 120, 150), spotted=True)
     body = crops.max(axis=3, keepdims=True) > 0
@@ -107,11 +108,13 @@ def test_the_key_changes_what_the_served_model_sees(tmp_path: Path) -> None:
         np.uint8)
     assert recoloured.min() >= 0 and int(crops[body[..., 0]].min()) > 30  # no clipping above
     p = {}
-    for colour in ("rgb", "centred"):
+    for colour in ("rgb", "centred", "rgb+centred"):
         predictor = served(tmp_path / colour, trained(tmp_path / colour, colour))
         p[colour] = (predictor.predict(crops).p_remove, predictor.predict(recoloured).p_remove)
     assert abs(p["centred"][0] - p["centred"][1]) < 1e-5
     assert abs(p["rgb"][0] - p["rgb"][1]) > 1e-3
+    assert abs(p["rgb+centred"][0] - p["rgb+centred"][1]) > 1e-3
+    assert LearnConfig().input_colour == "rgb+centred"
 
 
 def test_a_checkpoint_for_another_colour_input_is_refused(tmp_path: Path) -> None:

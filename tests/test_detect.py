@@ -6,6 +6,7 @@ import pytest
 
 from daemon.config import DetectConfig
 from daemon.vision.detect import Detector
+from daemon.vision.exposure import ExposureGain
 from tests.synth import belt, disc, ellipse
 
 PPC = 12.0
@@ -194,3 +195,23 @@ def test_a_body_mog2_is_torn_over_is_a_candidate_but_a_cast_shadow_and_a_stain_a
     assert n == 2  # background and the plum only
     assert abs(centres[1][0] - 60) <= 1 and abs(centres[1][1] - 120) <= 1
     assert stats[1][4] >= 0.9 * plum.sum()  # filled, not speckles
+
+
+def test_exposure_gain_does_not_wander_over_minutes_of_belt():
+    # A moving belt under drift, flicker and exposure steps, bright produce crossing part of
+    # the view: the gain must keep bringing the light back to where it started. A reference that
+    # takes in each corrected frame compounds the gain's errors (here -20 % in five minutes).
+    rng = np.random.default_rng(1)
+    n = 1200
+    shading = rng.uniform(45, 70, n)  # the belt's light under each sampled pixel
+    gain = ExposureGain()
+    worst = 0.0
+    for f in range(9000):  # five minutes at 30 fps
+        light = (1 + 0.2 * np.sin(f / 300)) * (1 + 0.03 * np.sin(f * 2.1))
+        light *= 1.25 if (f // 600) % 2 else 1.0
+        x = (shading + rng.normal(0, 5, n)) * light
+        if f % 90 < 40:
+            x[(np.arange(n) + f * 7) % n < 100] = 170 * light
+        g = gain.gain(np.clip(x, 0, 255).astype(np.uint8))
+        worst = max(worst, abs(g * light - 1.0))
+    assert worst < 0.08

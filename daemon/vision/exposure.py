@@ -20,6 +20,7 @@ class ExposureGain:
     def __init__(self) -> None:
         self._ref: np.ndarray | None = None  # float32: the normalised grey sample, averaged
         self._var: np.ndarray | None = None  # its variation over time, per pixel
+        self._level = 1.0  # the reference's median: the first frame's light, kept
 
     def gain(self, sample: np.ndarray) -> float:
         """sample: a sparse grey sample of the frame (the same pixels every frame). Returns the
@@ -28,6 +29,7 @@ class ExposureGain:
         if self._ref is None or self._var is None:
             self._ref = x.copy()
             self._var = np.zeros_like(x)
+            self._level = max(1.0, float(np.median(x)))
             return 1.0
         # Clipped pixels stay put whatever the light does: they say nothing about the gain.
         var = np.where((self._ref > 5.0) & (self._ref < 250.0), self._var, np.inf)
@@ -38,5 +40,6 @@ class ExposureGain:
         gain = min(GAIN_RANGE[1], max(GAIN_RANGE[0], gain))
         d = x * gain - self._ref
         self._ref += RATE * d
+        self._ref *= self._level / max(1.0, float(np.median(self._ref)))
         self._var += RATE * (d * d - self._var)
         return gain

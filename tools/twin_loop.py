@@ -3,6 +3,7 @@ jets, the worker's picks and a task change, with the numbers docs/jets.md report
 
     .venv/bin/python tools/twin_loop.py [--minutes 10] [--seed 0] [--task 1] [--change-to 2]
         [--no-change] [--worker-error 0.02] [--change-after-open-s 90] [--fps 15]
+        [--px-per-cm 6 --frame-size 320x240]
         [--realtime-priority 10] [--module-priority 20] [--state-dir DIR]
 
 The priorities are asked for as a packhouse unit grants them (systemd/vegbot.service:
@@ -31,6 +32,10 @@ def main() -> None:
     ap.add_argument("--worker-error", type=float, default=d.worker_error)
     ap.add_argument("--change-after-open-s", type=float, default=d.change_after_open_s)
     ap.add_argument("--fps", type=float, default=d.fps)
+    ap.add_argument("--px-per-cm", type=float, default=d.px_per_cm,
+                    help="image scale of both cameras; with --frame-size (the view's width in cm "
+                    "is the frame's width over this)")
+    ap.add_argument("--frame-size", default=f"{d.width}x{d.height}", metavar="WxH")
     ap.add_argument("--realtime-priority", type=int, default=d.realtime_priority,
                     help="SCHED_FIFO priority of the I/O process ([io] realtime_priority; "
                     "0: the normal scheduler)")
@@ -39,13 +44,18 @@ def main() -> None:
                     "for hardware with its own CPU)")
     ap.add_argument("--state-dir", type=Path)
     a = ap.parse_args()
+    try:
+        width, height = (int(v) for v in a.frame_size.lower().split("x"))
+    except ValueError:
+        ap.error(f"--frame-size: {a.frame_size!r} is not WxH")
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
                         format="%(asctime)s %(name)s: %(message)s")
     opts = LoopOptions(minutes=a.minutes, seed=a.seed, task=a.task, fps=a.fps,
                        change_to=None if a.no_change else a.change_to,
                        worker_error=a.worker_error, change_after_open_s=a.change_after_open_s,
                        realtime_priority=a.realtime_priority,
-                       module_priority=a.module_priority)
+                       module_priority=a.module_priority, px_per_cm=a.px_per_cm,
+                       width=width, height=height)
     with tempfile.TemporaryDirectory(prefix="vegbot-twin-") as tmp:
         state = a.state_dir if a.state_dir is not None else Path(tmp)
         state.mkdir(parents=True, exist_ok=True)

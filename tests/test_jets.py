@@ -464,3 +464,22 @@ def test_live_commits_are_due_by_the_real_clock_not_the_frames_stamp() -> None:
     assert len(leads) == 12
     assert min(leads) > cfg.commit_s - 1 / FPS - 1e-6, leads
     assert max(leads) <= cfg.commit_s + 1e-6
+
+
+def test_live_a_pulse_whose_on_edge_has_passed_by_the_real_clock_is_late_not_fired() -> None:
+    # The pipeline stalled: frames are processed 0.5 s after their stamps. A plan whose on-edge
+    # lies between the frame's stamp and the real time has passed; committed, the writer would
+    # fire a stub of it after the object had gone by.
+    lag_s, base = 0.5, 1000.0
+    belt = Belt(50.0)
+    cfg = JetsConfig(mode="assist", distance_cm=40.0)
+    clocks = Clocks(FPS, belt.motion, io_base=base, wall=lambda: base + belt.t + lag_s)
+    fired: list[Any] = []
+    sched = Schedule(cfg, clocks, valve_s=0.010, fire=fired.append)
+    belt.run(0.5, 50.0, sched.tick)
+    # Decided at stamp 0.5 s (real time 1.0 s): its centre meets the jet at 0.8 s, so by the
+    # stamp the on-edge is still ahead, by the real clock it has passed.
+    sched.add(1, mark_cm=0.0, across_cm=0.0, radius_cm=3.0)
+    belt.run(1.5, 50.0, sched.tick)
+    assert fired == []
+    assert sched.stats.late == 1 and sched.stats.committed == 0

@@ -139,7 +139,7 @@ class Schedule:
                 del self.plans[track]
                 self.stats.spared += 1
                 continue
-            if plan.on_s < now_s:
+            if plan.on_s < real_s:  # live, by the real clock: its on-edge has passed
                 del self.plans[track]
                 self.stats.late += 1
             elif plan.on_s - real_s <= self.cfg.commit_s:

@@ -246,7 +246,8 @@ class Trainer:
         c = self.cfg
         shape = (c.input_size, c.kernel, c.conv1, c.conv2, c.fc, int(c.global_pool))
         # The colour input joins the shape only when it is not plain rgb, so checkpoints written
-        # before input_colour existed (all rgb) still resume.
+        # before input_colour existed (all rgb) still resume under input_colour = "rgb"; under
+        # the default they are refused as another net's (docs/learning.md, "The colour input").
         colour = COLOUR_INPUTS.index(c.input_colour)
         return shape + (colour,) if colour else shape
 

@@ -219,12 +219,20 @@ def run_loop(opts: LoopOptions, state_dir: Path,
     sim = SimOptions(minutes=opts.minutes, seed=opts.seed, task=opts.task, fps=opts.fps,
                      worker_error=opts.worker_error, px_per_cm=opts.px_per_cm,
                      width=opts.width, height=opts.height, distance_cm=opts.distance_cm)
-    refused = realtime_refused(max(opts.realtime_priority, opts.module_priority))
-    if refused is not None:
-        (say or log.warning)(f"real-time priority refused ({refused}): the I/O writer and the "
-                             "simulated module run at the normal scheduler, so pulse edges may "
-                             "come late while the machine is busy")
-        opts = replace(opts, realtime_priority=0, module_priority=0)
+    # Each asked for on its own: under LimitRTPRIO=10 the module's 20 is refused while the
+    # writer's 10, what a packhouse unit runs with, is granted.
+    def refused(prio: int, who: str) -> bool:
+        why = realtime_refused(prio)
+        if why is not None:
+            (say or log.warning)(f"real-time priority {prio} refused for {who} ({why}): it runs "
+                                 "at the normal scheduler, so pulse edges may come late while "
+                                 "the machine is busy")
+        return why is not None
+
+    if refused(opts.realtime_priority, "the I/O writer"):
+        opts = replace(opts, realtime_priority=0)
+    if refused(opts.module_priority, "the simulated module"):
+        opts = replace(opts, module_priority=0)
     p = plan(sim)
     later = plan(replace(sim, task=opts.change_to)).outcomes if opts.change_to is not None \
         else None

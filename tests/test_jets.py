@@ -447,17 +447,23 @@ def test_the_stage_keeps_the_air_off_what_the_model_kept() -> None:
     assert [(r["track"], r["lanes"]) for r in rejects] == [(5, [0])]
 
 
+def lagging_schedule(lag_s: float, fire: Any) -> tuple[Belt, JetsConfig, Schedule]:
+    """A live schedule whose frames are each processed lag_s after their stamp."""
+    base = 1000.0
+    belt = Belt(50.0)
+    cfg = JetsConfig(mode="assist", distance_cm=40.0)
+    clocks = Clocks(FPS, belt.motion, io_base=base, wall=lambda: base + belt.t + lag_s)
+    return belt, cfg, Schedule(cfg, clocks, valve_s=0.010, fire=fire)
+
+
 def test_live_commits_are_due_by_the_real_clock_not_the_frames_stamp() -> None:
     # Each frame is processed 60 ms after its stamp (camera latency plus the pipeline's work).
     # Judged by the stamp, a pulse would reach the writer only 7-40 ms before its on-edge; by
     # the real clock it still gets its commit_s, less at most one frame interval.
-    lag_s, base = 0.060, 1000.0
-    belt = Belt(50.0)
-    cfg = JetsConfig(mode="assist", distance_cm=40.0)
-    clocks = Clocks(FPS, belt.motion, io_base=base, wall=lambda: base + belt.t + lag_s)
+    lag_s = 0.060
     leads: list[float] = []
-    sched = Schedule(cfg, clocks, valve_s=0.010,
-                     fire=lambda c: leads.append(c.on_s - (belt.t + lag_s)))
+    belt, cfg, sched = lagging_schedule(
+        lag_s, lambda c: leads.append(c.on_s - (belt.t + lag_s)))
     for i in range(12):  # marks spread over a frame interval and more: every phase
         sched.add(i, mark_cm=i * 0.37, across_cm=0.0, radius_cm=3.0)
     belt.run(2.0, 50.0, sched.tick)
@@ -470,12 +476,8 @@ def test_live_a_pulse_whose_on_edge_has_passed_by_the_real_clock_is_late_not_fir
     # The pipeline stalled: frames are processed 0.5 s after their stamps. A plan whose on-edge
     # lies between the frame's stamp and the real time has passed; committed, the writer would
     # fire a stub of it after the object had gone by.
-    lag_s, base = 0.5, 1000.0
-    belt = Belt(50.0)
-    cfg = JetsConfig(mode="assist", distance_cm=40.0)
-    clocks = Clocks(FPS, belt.motion, io_base=base, wall=lambda: base + belt.t + lag_s)
     fired: list[Any] = []
-    sched = Schedule(cfg, clocks, valve_s=0.010, fire=fired.append)
+    belt, _, sched = lagging_schedule(0.5, fired.append)
     belt.run(0.5, 50.0, sched.tick)
     # Decided at stamp 0.5 s (real time 1.0 s): its centre meets the jet at 0.8 s, so by the
     # stamp the on-edge is still ahead, by the real clock it has passed.

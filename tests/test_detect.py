@@ -44,7 +44,22 @@ def test_blob_touching_the_roi_edge_is_flagged_clipped():
     bg = belt()
     warm(det, bg)
     (b,) = det.detect(disc(bg, 10, 240, 35))
-    assert b.clipped
+    assert b.clipped and b.ends_clipped
+
+
+def test_a_seam_from_belt_edge_to_belt_edge_is_clipped_across_only():
+    # A band across the belt (the ROI's rows 100-380) touches both belt edges: clipped, but its
+    # along-belt ends are its own. A body cut off at the end of the view is clipped along.
+    roi = ((0, 100), (640, 100), (640, 380), (0, 380))
+    det = Detector(DetectConfig(), (640, 480), roi, PPC, "+x")
+    bg = belt()
+    warm(det, bg)
+    seam = bg.copy()
+    seam[90:390, 300:316] = (0, 200, 200)
+    (b,) = det.detect(seam, learn=False)
+    assert b.clipped and not b.ends_clipped
+    (b,) = det.detect(disc(bg, 10, 240, 35), learn=False)
+    assert b.clipped and b.ends_clipped
 
 
 def test_small_specks_are_not_objects():

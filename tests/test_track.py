@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from daemon.config import TrackConfig
@@ -166,3 +167,21 @@ def test_two_pieces_that_entered_touching_are_not_carried_on_as_two():
     dets, _, _, _ = run(frames, speed=37.5)
     per_frame = [sum(1 for d in dets if d["frame"] == f) for f in range(18, 34)]
     assert per_frame == [1] * 16
+
+
+def test_a_lone_seam_clipped_by_both_belt_edges_keeps_the_odometer_on_the_belt():
+    # A seam across the belt, alone in view, at 15 px per frame: each of its two edges jitters
+    # by up to 2 px (MOG2 on a thin line). Clipped across only, it is followed by its centre;
+    # followed by one edge, the samples swung by up to a quarter of the speed and the odometer,
+    # refusing some and taking others, left the belt by up to 2.3 cm in one second.
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        jl, jr = rng.integers(-2, 3, 30), rng.integers(-2, 3, 30)
+        frames = []
+        for f in range(30):
+            left, right = 142.0 + 15 * f + jl[f], 158.0 + 15 * f + jr[f]
+            b = Blob((left + right) / 2, 240.0, right - left, 280.0, 0.0, 280 * (right - left),
+                     True, clipped_along=False)
+            frames.append([b])
+        _, _, belt, _ = run(frames, speed=37.5)
+        assert abs(belt.odometer(29 / 30) - 37.5 * 29 / 30) < 0.5, seed

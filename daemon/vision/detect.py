@@ -59,6 +59,16 @@ class Blob:
     # which of two touching neighbours it sees behind the worker, whatever each camera's
     # exposure.
     colour: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Touches the border at an end along the belt (None: not told apart, as `clipped`). A blob
+    # clipped only across the belt (a seam or a painted line from edge to edge) has its own
+    # along-belt centre; one clipped at an end has not.
+    clipped_along: bool | None = None
+
+    @property
+    def ends_clipped(self) -> bool:
+        """Whether the along-belt position of the centre may be off: part of it is cut off
+        upstream or downstream."""
+        return self.clipped if self.clipped_along is None else self.clipped_along
 
     @property
     def radius(self) -> float:
@@ -110,6 +120,8 @@ class Detector:
         self.roi_mask = self._roi_mask(roi)
         # A blob reaching outside this eroded mask touches the ROI border: it may be clipped.
         self.inner_mask = _erode(self.roi_mask, (3, 3))
+        # Eroded along the belt only: a blob reaching outside it touches the border at an end.
+        self._inner_along = _erode(self.roi_mask, (3, 1) if direction.endswith("x") else (1, 3))
         self._sample = self.roi_mask[::4, ::4] > 0
         self.min_area_small = cfg.min_area_cm2 * (px_per_cm**2) * self._sx * self._sy
         self.min_radius_small = 0.7 * px_per_cm * self._sx  # no produce is thinner than 1.4 cm
@@ -377,11 +389,14 @@ class Detector:
         ph, pw = part.shape
         inner = self.inner_mask[y : y + ph, x : x + pw]
         clipped = bool(np.any(part & (inner == 0)))
+        along = self._inner_along[y : y + ph, x : x + pw]
+        clipped_along = clipped and bool(np.any(part & (along == 0)))
         area = float(part.sum()) / (self._sx * self._sy)
         # The contour runs through pixel centres; a box grown by one small pixel matches the blob.
         pad = 1.0 / self._sx
         b, g, r = (c * self._colour_scale for c in cv2.mean(colour, mask=part)[:3])
-        return Blob(cx, cy, w + pad, h + pad, angle, area, clipped, bx, by, (b, g, r))
+        return Blob(cx, cy, w + pad, h + pad, angle, area, clipped, bx, by, (b, g, r),
+                    clipped_along)
 
 
 def _erode(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:

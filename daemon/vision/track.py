@@ -280,9 +280,13 @@ class Tracker:
         if obs.t <= prev.t:
             return
         a, b = prev.blob, obs.blob
-        if a.clipped != b.clipped:
+        # Only a cut at an end along the belt moves the centre off the object's travel: a seam
+        # clipped by both belt edges is followed by its centre, not by one of its edges (twice
+        # the jitter, ±20 % of the speed at 8 px/cm, which ratcheted the odometer by 2.5 cm in
+        # six frames when such a seam was alone in view).
+        if a.ends_clipped != b.ends_clipped:
             return  # the centre jumps as the object comes wholly into view
-        if a.clipped:
+        if a.ends_clipped:
             # Half out of view, the centre moves by half the travel; the edge still in view
             # moves with the belt. So an object parked across the edge still tells of a stop.
             entering_a, entering_b = self._entering(a), self._entering(b)
@@ -468,4 +472,4 @@ def _union(parts: list[Blob]) -> Blob:
                    for i in range(3))
     return Blob(float(cx), float(cy), float(w), float(h), float(angle), float(area),
                 any(p.clipped for p in parts), float(bx), float(by),
-                (colour[0], colour[1], colour[2]))
+                (colour[0], colour[1], colour[2]), any(p.ends_clipped for p in parts))

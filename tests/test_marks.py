@@ -132,23 +132,3 @@ def test_tracks_that_die_undecided_are_not_kept_for_ever():
     for tid in range(5000):  # specks: each a track of its own that never emits a detection
         f.detections(TrackUpdate(blob_tracks=[tid]), [speck])
     assert len(f._chroma) <= 256
-
-
-def test_marks_are_found_on_a_pass_the_odometer_slipped_before():
-    # The odometer slipped 3 cm between the first and second pass (one lone jittering object
-    # can do that), so the first two passes' votes agree closely on a loop 3 cm short, and the
-    # third pass lies 3 cm off it: beyond the match the tight votes allow. The marks already
-    # met on the third pass show the slip; the rest of that pass is found.
-    rng = np.random.default_rng(4)
-    belt = BeltMarks(VIEW)
-    marks = _marks(rng, 12)
-    found = 0
-    for loop in range(3):
-        slip = 0.0 if loop == 0 else -3.0
-        for m in sorted(marks, key=lambda m: m.belt_cm):
-            sig = Signature(m.belt_cm + loop * LOOP + slip + float(rng.normal(0, 0.2)),
-                            m.across_cm, m.radius_cm, m.elongation, m.chroma)
-            if loop == 2 and belt.is_mark(sig):
-                found += 1
-            belt.add(sig)
-    assert found >= len(marks) - 2

@@ -46,12 +46,6 @@ MIN_TOLERANCE_CM = 5.0
 # steady speed, more where the speed changes), and never closer than MIN_MATCH_CM (placement).
 MATCH_SPREADS = 4.0
 MIN_MATCH_CM = 2.0
-# The odometer's error since the last pass: the median deviation from the loop of this many of
-# the latest alike pairs one (two) loops apart. The votes of the first two passes all carry the
-# same odometer error, so they agree closely among themselves (a tight match) yet a later pass
-# may be off them by more than that (2.5 cm on one held-out clip, from one odometer slip): the
-# marks already seen on this pass register the belt for the ones that follow.
-RECENT = 5
 # A loop is at least this many view lengths: the belt runs round two pulleys beyond the views.
 MIN_LOOP_VIEWS = 2.0
 # Alike pairs that must agree on the loop length before any track is called a mark, and how
@@ -96,8 +90,6 @@ class BeltMarks:
         self.min_loop_cm = MIN_LOOP_VIEWS * view_cm
         self._seen: deque[Signature] = deque(maxlen=MEMORY)
         self._votes: deque[float] = deque(maxlen=VOTES)
-        # Travel of the latest alike pairs about one and two loops apart (see RECENT).
-        self._recent: dict[int, deque[float]] = {1: deque(maxlen=RECENT), 2: deque(maxlen=RECENT)}
         self.stats = MarkStats()
 
     @property
@@ -116,11 +108,10 @@ class BeltMarks:
         if loop is None:
             return False
         seen = {1: False, 2: False}
-        offset = {k: self._offset(k, loop) for k in (1, 2)}
         for old in self._seen:
             travel = sig.belt_cm - old.belt_cm
             for k in (1, 2):
-                on_loop = abs(travel - k * loop - offset[k]) <= k * self.stats.match_cm
+                on_loop = abs(travel - k * loop) <= k * self.stats.match_cm
                 if on_loop and sig.alike(old, SHAPE_SLACK):
                     seen[k] = True
         reach = sig.belt_cm - self._seen[0].belt_cm if self._seen else 0.0
@@ -128,24 +119,12 @@ class BeltMarks:
             return seen[1] and seen[2]
         return seen[1]
 
-    def _offset(self, k: int, loop: float) -> float:
-        """How far the latest passes k loops apart lay off k loops: the odometer's error since
-        (0 until any is known). Only pairs within the loop's own tolerance count."""
-        tol = k * self._tolerance(loop)
-        devs = [t - k * loop for t in self._recent[k] if abs(t - k * loop) <= tol]
-        return float(np.median(devs)) if devs else 0.0
-
     def add(self, sig: Signature) -> None:
         """Take in a finished track (a mark's too: the memory stays fresh)."""
-        loop = self.stats.loop_cm
         for old in self._seen:
             travel = sig.belt_cm - old.belt_cm
             if travel >= self.min_loop_cm and sig.alike(old):
                 self._votes.append(travel)
-                if loop is not None:
-                    k = round(travel / loop)
-                    if k in self._recent:
-                        self._recent[k].append(travel)
         self._seen.append(sig)
         self._loop()
 

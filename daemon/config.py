@@ -98,7 +98,7 @@ class CropConfig:
 
 
 AGGREGATES = ("mean", "logit", "max")
-COLOUR_INPUTS = ("rgb", "centred", "rgb+centred")
+COLOUR_INPUTS = ("rgb", "centred", "rgb+centred", "detail", "rgb+detail")
 
 
 @dataclass(frozen=True)

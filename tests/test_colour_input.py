@@ -2,8 +2,9 @@
 
 The centring runs inside the net (daemon/learn/net.py ColourInput), so the exported ONNX model
 computes it itself from the raw crops the main process feeds it. These tests hold the two sides
-to one definition: a numpy reference of "each pixel minus its object's mean colour, black
-padding excluded", torch's version of it, and ONNX Runtime serving the exported model."""
+to one definition: numpy references of "each pixel minus its object's mean colour, black
+padding excluded" (and of the local mean, for "detail"), torch's version of them, and ONNX
+Runtime serving the exported model."""
 
 from __future__ import annotations
 
@@ -53,6 +54,31 @@ def centred_reference(crops: np.ndarray) -> np.ndarray:
     return ((x - mean) * mask * ColourInput.SCALE).transpose(0, 3, 1, 2)
 
 
+def detail_reference(crops: np.ndarray) -> np.ndarray:
+    """The documented "detail": each pixel minus the Gaussian-weighted mean of its object's own
+    pixels around it (sigma = side / DETAIL_SPAN, cut at 3 sigma), padding excluded and kept at
+    0; a direct sum over the window, in numpy."""
+    x = crops.astype(np.float64)
+    n, s = x.shape[0], x.shape[1]
+    mask = (x.max(axis=3) > 0).astype(np.float64)
+    sigma = s / ColourInput.DETAIL_SPAN
+    r = int(3 * sigma)
+    taps = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    weight = np.outer(taps, taps)
+    xm = np.pad(x * mask[..., None], ((0, 0), (r, r), (r, r), (0, 0)))
+    mp = np.pad(mask, ((0, 0), (r, r), (r, r)))
+    out = np.zeros_like(x)
+    for i in range(s):
+        for j in range(s):
+            w = weight[None, :, :]
+            num = (xm[:, i:i + 2 * r + 1, j:j + 2 * r + 1] * w[..., None]).sum(axis=(1, 2))
+            den = (mp[:, i:i + 2 * r + 1, j:j + 2 * r + 1] * w).sum(axis=(1, 2))
+            mean = num / np.maximum(den, 1e-3 * weight.sum())[:, None]
+            out[:, i, j] = (x[:, i, j] - mean) * mask[:, i, j, None]
+    assert n == out.shape[0]
+    return (out * ColourInput.SCALE).transpose(0, 3, 1, 2)
+
+
 def trained(tmp_path: Path, colour: str, steps: int = 20) -> Trainer:
     rng = np.random.default_rng(0)
     cfg = replace(LearnConfig(), input_size=SIZE, conv1=8, conv2=16, fc=32, lr=1e-3,
@@ -86,7 +112,18 @@ def test_the_nets_centring_is_the_documented_one() -> None:
     assert np.all(got[:, :, 0, 0] == 0)  # the padding stays 0, whatever the object's colour
 
 
-@pytest.mark.parametrize("colour", ["centred", "rgb+centred"])
+def test_the_nets_detail_is_the_documented_one() -> None:
+    crops = fruit(np.random.default_rng(2), 3, spotted=True)
+    x = torch.from_numpy(to_nchw(crops))
+    expected = detail_reference(crops)
+    got = ColourInput("detail", SIZE)(x).numpy()
+    assert np.allclose(got, expected, atol=1e-4)
+    both = ColourInput("rgb+detail", SIZE)(x).numpy()
+    assert both.shape[1] == 6 and np.allclose(both[:, 3:], expected, atol=1e-4)
+    assert np.all(got[:, :, 0, 0] == 0)
+
+
+@pytest.mark.parametrize("colour", ["centred", "rgb+centred", "rgb+detail"])
 def test_onnx_runtime_serves_what_torch_trained_on(tmp_path: Path, colour: str) -> None:
     trainer = trained(tmp_path, colour)
     predictor = served(tmp_path, trainer)

@@ -26,30 +26,57 @@ class GlobalPool(nn.Module):
 class ColourInput(nn.Module):
     """The net's first stage, on crops as they arrive (N x 3 x S x S, 0..255): "rgb" the colour
     itself, "centred" each pixel minus its object's own mean colour (black padding excluded, and
-    kept at 0), "rgb+centred" both as six channels.
+    kept at 0), "detail" each pixel minus its object's local mean colour (a Gaussian of
+    S / DETAIL_SPAN over the object's own pixels), and "rgb+centred" / "rgb+detail" the colour
+    and one of those as six channels.
 
     Centred colour answers "a patch unlike the rest of this object" whatever the kind, which is
     what a bruise is (docs/learning.md, "What limits it"); it drops the absolute colour that tells
-    kinds apart. It lives inside the net, not in the main process's preprocessing, so the
-    exported ONNX model computes it itself: the served model still takes crops as they are, the
-    export's parity check covers it, and a model can never be fed the other input."""
+    kinds apart. Detail also drops the object's smooth shading (the dome's bright middle and
+    dark rim, the highlight's spread), which on round produce is larger than a pale bruise's
+    contrast, and keeps what changes over a few pixels: a patch, its edge, a texture. It lives
+    inside the net, not in the main process's preprocessing, so the exported ONNX model computes
+    it itself: the served model still takes crops as they are, the export's parity check covers
+    it, and a model can never be fed the other input."""
 
     SCALE = 4.0 / 255.0  # a departure of 32 levels is 0.5, the spread of the rgb input
+    DETAIL_SPAN = 8.0  # the local mean's sigma is the crop's side over this: 6 px at 48
 
-    def __init__(self, mode: str) -> None:
+    def __init__(self, mode: str, size: int = 48) -> None:
         super().__init__()
         self.mode = mode
-        self.channels = 6 if mode == "rgb+centred" else 3
+        self.channels = 3 if mode in ("rgb", "centred", "detail") else 6
+        sigma = size / self.DETAIL_SPAN
+        radius = int(3 * sigma)
+        taps = torch.exp(-0.5 * (torch.arange(-radius, radius + 1, dtype=torch.float32)
+                                 / sigma) ** 2)
+        # Four channels blurred alike (colour times mask, and the mask), one row then one column.
+        row = (taps / taps.sum()).view(1, 1, 1, -1).repeat(4, 1, 1, 1)
+        self.register_buffer("row", row, persistent=False)
+        self.register_buffer("col", row.transpose(2, 3).contiguous(), persistent=False)
+        self.radius = radius
+        self.row: torch.Tensor
+        self.col: torch.Tensor
+
+    def _local_mean(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        both = torch.cat([x * mask, mask], dim=1)
+        both = nn.functional.conv2d(both, self.row, padding=(0, self.radius), groups=4)
+        both = nn.functional.conv2d(both, self.col, padding=(self.radius, 0), groups=4)
+        return both[:, :3] / both[:, 3:].clamp(min=1e-3)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         rgb = x * (1.0 / 255.0) - 0.5
         if self.mode == "rgb":
             return rgb
         mask = (x.amax(dim=1, keepdim=True) > 0).to(x.dtype)
-        mean = (x * mask).sum(dim=(2, 3), keepdim=True) / mask.sum(
-            dim=(2, 3), keepdim=True).clamp(min=1.0)
-        centred = (x - mean) * mask * self.SCALE
-        return centred if self.mode == "centred" else torch.cat([rgb, centred], dim=1)
+        if self.mode in ("detail", "rgb+detail"):
+            mean = self._local_mean(x, mask)
+        else:
+            mean = (x * mask).sum(dim=(2, 3), keepdim=True) / mask.sum(
+                dim=(2, 3), keepdim=True).clamp(min=1.0)
+        departure = (x - mean) * mask * self.SCALE
+        return departure if self.mode in ("centred", "detail") else torch.cat(
+            [rgb, departure], dim=1)
 
 
 class ProduceNet(nn.Module):
@@ -58,7 +85,7 @@ class ProduceNet(nn.Module):
         colour: str = "rgb",
     ) -> None:
         super().__init__()
-        self.colour = ColourInput(colour)
+        self.colour = ColourInput(colour, size)
         self.features = nn.Sequential(
             nn.Conv2d(self.colour.channels, conv1, kernel, padding=kernel // 2),
             nn.ReLU(inplace=True),

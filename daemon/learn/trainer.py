@@ -324,7 +324,7 @@ class Trainer:
                 f"{path}: checkpoint is format {ck.get('format')} for a net of shape "
                 f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool"
-                "[, input_colour: 1 centred, 2 rgb+centred])"
+                "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail])"
             )
         try:
             self.net.load_state_dict(ck["net"])

@@ -29,3 +29,18 @@ def test_the_diagram_is_written(tmp_path):
     out = tmp_path / "rel.png"
     write_reliability({"task": r}, out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_floor_is_what_a_calibrated_p_shows_on_so_few_objects():
+    """On 369 objects spread like the subtle task's (many near 0, the rest anywhere), a
+    calibrated p's own ECE is about 0.03-0.04, and the floor says so; it shrinks as objects
+    grow, and is 0 where p is 0 or 1 (nothing left to chance)."""
+    rng = np.random.default_rng(1)
+    p = np.concatenate([rng.uniform(0, 0.1, 160), rng.uniform(0, 1, 209)])
+    seen = [reliability(p, rng.uniform(0, 1, p.size) < p).ece for _ in range(200)]
+    r = reliability(p, rng.uniform(0, 1, p.size) < p)
+    assert r.floor == pytest.approx(np.mean(seen), rel=0.1)
+    assert 0.025 < r.floor < 0.06 and r.floor < r.floor_p90
+    big = np.tile(p, 30)
+    assert reliability(big, rng.uniform(0, 1, big.size) < big).floor < r.floor / 4
+    assert reliability([0.0, 1.0, 1.0], [False, True, True]).floor == 0.0

@@ -44,6 +44,7 @@ def _one(clip: tuple[str, str, str], variant: str, after_minute: float) -> dict[
         "variant": variant or "defaults", "clip": folder,
         "task": sel.task.as_dict(), "worker": sel.worker.as_dict(),
         "ece_sum": rel.ece * rel.objects, "ece_n": rel.objects,
+        "floor_sum": rel.floor * rel.objects,
         "train_s": result.train_s, "steps": result.steps, "belt_s": float(ticks[-1] - ticks[0]),
         "infer_s": result.infer_s, "predictions": len(result.predictions),
     }
@@ -62,6 +63,8 @@ def _pool(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "precision": t["true_removed"] / max(1, t["predicted_removed"]),
         "judged": t["judged"], "removed": t["actually_removed"],
         "ece": sum(r["ece_sum"] for r in rows) / max(1, sum(r["ece_n"] for r in rows)),
+        # what a calibrated p would show on the same objects (daemon/evaluate/calibration.py)
+        "ece_floor": sum(r["floor_sum"] for r in rows) / max(1, sum(r["ece_n"] for r in rows)),
         "ms_step": 1000 * sum(r["train_s"] for r in rows) / max(1, sum(r["steps"] for r in rows)),
         "cpu_per_belt_s": sum(r["train_s"] for r in rows) / sum(r["belt_s"] for r in rows),
         "ms_object": 1000 * sum(r["infer_s"] for r in rows)
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in pooled:
         print(f"{r['variant']:<48} {r['judged']:>6} {100 * r['accuracy']:>6.2f}% "
               f"{100 * r['recall']:>6.1f}% {100 * r['precision']:>6.1f}% {r['ece']:>6.3f} "
+              f"{r.get('ece_floor', float('nan')):>6.3f} "
               f"{r['ms_step']:>8.1f} {r['cpu_per_belt_s']:>6.3f} {r['ms_object']:>7.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps(pooled, indent=1))

@@ -85,6 +85,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         scores = {"labels": _against_labels(merged, 60.0 * args.after_minute, cfg.threshold)}
     out["score"] = {k: v.as_dict() for k, v in scores.items()}
     out["ece"] = {k: round(c.ece, 4) for k, c in curves.items()}
+    out["ece_floor"] = {k: round(c.floor, 4) for k, c in curves.items()}
     if args.reliability and curves:
         calibration.write_reliability(curves, args.reliability, out["settings"])
     if args.json:

@@ -3,7 +3,12 @@
 The jets' threshold and the trust gate read p_remove as a probability. Among the objects served
 p_remove ~ 0.8, about 80 % should really be removed. Objects are binned by p_remove into equal
 tenths; each bin compares its mean p_remove with its share removed; ECE is the bins' gaps
-weighted by how many objects fell in them (Naeini et al. 2015; Guo et al. 2017)."""
+weighted by how many objects fell in them (Naeini et al. 2015; Guo et al. 2017).
+
+ECE is a sample statistic: on a few hundred objects even a perfectly calibrated p_remove shows a
+gap in each bin, the more so where p is near 0.5 and bins hold few objects. `floor` is the ECE
+such a p would show on these same objects (labels drawn as Bernoulli(p), FLOOR_DRAWS times, a
+fixed seed), so a measured ECE can be read against what its sample allows."""
 
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from matplotlib.figure import Figure
 from daemon.evaluate.score import ObjectRecord
 
 BINS = 10
+FLOOR_DRAWS = 400
 
 
 @dataclass(frozen=True)
@@ -27,6 +33,14 @@ class Reliability:
     share: np.ndarray  # share truly removed per bin (nan where empty)
     ece: float
     objects: int
+    floor: float  # mean ECE of a perfectly calibrated p on the same objects
+    floor_p90: float  # ... and its 90th percentile
+
+
+def _ece(idx: np.ndarray, ps: np.ndarray, ys: np.ndarray, bins: int) -> float:
+    count = np.bincount(idx, minlength=bins).astype(np.float64)
+    gaps = np.abs(np.bincount(idx, ps, bins) - np.bincount(idx, ys, bins))  # count x gap
+    return float(gaps.sum() / max(1.0, count.sum()))
 
 
 def reliability(p: Iterable[float], truly: Iterable[bool], bins: int = BINS) -> Reliability:
@@ -37,9 +51,12 @@ def reliability(p: Iterable[float], truly: Iterable[bool], bins: int = BINS) -> 
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_p = np.bincount(idx, ps, bins) / count
         share = np.bincount(idx, ys, bins) / count
-    gaps = np.where(count > 0, np.abs(mean_p - share), 0.0)
-    ece = float((gaps * count).sum() / max(1.0, count.sum()))
-    return Reliability(count.astype(int), mean_p, share, ece, len(ps))
+    ece = _ece(idx, ps, ys, bins)
+    rng = np.random.default_rng(0)
+    floors = np.array([_ece(idx, ps, (rng.random(len(ps)) < ps).astype(np.float64), bins)
+                       for _ in range(FLOOR_DRAWS)]) if len(ps) else np.zeros(1)
+    return Reliability(count.astype(int), mean_p, share, ece, len(ps), float(floors.mean()),
+                       float(np.quantile(floors, 0.9)))
 
 
 def of_records(records: Iterable[ObjectRecord], after_minute: float,
@@ -73,7 +90,8 @@ def write_reliability(curves: Mapping[str, Reliability], out_png: str | Path,
 
 
 def lines(r: Reliability, name: str) -> Sequence[str]:
-    out = [f"  {name}: ECE {r.ece:.4f} over {r.objects} objects  (bin: n, mean p, share)"]
+    out = [f"  {name}: ECE {r.ece:.4f} over {r.objects} objects; a calibrated p would show "
+           f"{r.floor:.4f} on them (90 % under {r.floor_p90:.4f})  (bin: n, mean p, share)"]
     cells = [
         f"{i / BINS:.1f}-{(i + 1) / BINS:.1f}: {n}, {mp:.2f}, {sh:.2f}"
         for i, (n, mp, sh) in enumerate(zip(r.count, r.mean_p, r.share, strict=True)) if n

@@ -47,21 +47,17 @@ class ColourInput(nn.Module):
         self.mode = mode
         self.channels = 3 if mode in ("rgb", "centred", "detail") else 6
         sigma = size / self.DETAIL_SPAN
-        radius = int(3 * sigma)
-        taps = torch.exp(-0.5 * (torch.arange(-radius, radius + 1, dtype=torch.float32)
-                                 / sigma) ** 2)
-        # Four channels blurred alike (colour times mask, and the mask), one row then one column.
-        row = (taps / taps.sum()).view(1, 1, 1, -1).repeat(4, 1, 1, 1)
-        self.register_buffer("row", row, persistent=False)
-        self.register_buffer("col", row.transpose(2, 3).contiguous(), persistent=False)
-        self.radius = radius
-        self.row: torch.Tensor
-        self.col: torch.Tensor
+        offset = torch.arange(size, dtype=torch.float32)
+        offset = offset[:, None] - offset[None, :]
+        taps = torch.exp(-0.5 * (offset / sigma) ** 2) * (offset.abs() <= int(3 * sigma))
+        # The Gaussian as a banded S x S matrix, so that blurring rows and columns is two matrix
+        # products: ONNX Runtime's grouped convolutions cost 1 ms more for 8 crops, these 0.1 ms.
+        self.register_buffer("blur", taps / taps[size // 2].sum(), persistent=False)
+        self.blur: torch.Tensor
 
     def _local_mean(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         both = torch.cat([x * mask, mask], dim=1)
-        both = nn.functional.conv2d(both, self.row, padding=(0, self.radius), groups=4)
-        both = nn.functional.conv2d(both, self.col, padding=(self.radius, 0), groups=4)
+        both = torch.matmul(torch.matmul(self.blur, both), self.blur)  # symmetric: B X B^T
         return both[:, :3] / both[:, 3:].clamp(min=1e-3)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -118,11 +118,13 @@ class LearnConfig:
     global_pool: bool = False
     # What the net sees of a crop's colour (daemon/learn/net.py ColourInput): "rgb", "centred"
     # (each pixel minus its object's mean colour: a bruise is a departure from the object's
-    # own colour, whatever the kind) or "rgb+centred" (both, six channels). Both by default:
-    # the centred channels gain 2.7 points on the subtle task and 5.7 held out, and the rgb
-    # ones keep what centring throws away, an object's own colour (unripe green tomatoes
-    # among red ones differ in nothing else; docs/learning.md, "The colour input").
-    input_colour: str = "rgb+centred"
+    # own colour, whatever the kind), "detail" (each pixel minus its object's local mean, so
+    # the smooth shading of a round body drops out as well) or either with "rgb+" (six
+    # channels). "rgb+detail" by default: on the subtle task it gains 1.6 points over
+    # "rgb+centred" tuned on and 0.4 held out, with more recall on both, and the rgb channels
+    # keep the object's own colour (unripe green tomatoes among red ones differ in nothing
+    # else; docs/learning.md, "The colour input" and "Fourth pass").
+    input_colour: str = "rgb+detail"
     batch: int = 32
     lr: float = 1e-4  # RMSProp eta
     beta: float = 0.9  # RMSProp decay

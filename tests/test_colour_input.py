@@ -145,13 +145,14 @@ def test_the_key_changes_what_the_served_model_sees(tmp_path: Path) -> None:
         np.uint8)
     assert recoloured.min() >= 0 and int(crops[body[..., 0]].min()) > 30  # no clipping above
     p = {}
-    for colour in ("rgb", "centred", "rgb+centred"):
+    for colour in ("rgb", "centred", "rgb+centred", "rgb+detail"):
         predictor = served(tmp_path / colour, trained(tmp_path / colour, colour))
         p[colour] = (predictor.predict(crops).p_remove, predictor.predict(recoloured).p_remove)
     assert abs(p["centred"][0] - p["centred"][1]) < 1e-5
     assert abs(p["rgb"][0] - p["rgb"][1]) > 1e-3
     assert abs(p["rgb+centred"][0] - p["rgb+centred"][1]) > 1e-3
-    assert LearnConfig().input_colour == "rgb+centred"
+    assert abs(p["rgb+detail"][0] - p["rgb+detail"][1]) > 1e-3
+    assert LearnConfig().input_colour == "rgb+detail"
 
 
 def test_a_checkpoint_for_another_colour_input_is_refused(tmp_path: Path) -> None:
@@ -161,6 +162,30 @@ def test_a_checkpoint_for_another_colour_input_is_refused(tmp_path: Path) -> Non
     with pytest.raises(CheckpointError, match="input_colour"):
         other.load_checkpoint()
     assert Trainer(trainer.cfg, tmp_path).load_checkpoint()  # rgb, as before the key existed
+
+
+def test_a_checkpoint_of_the_old_default_is_refused_and_set_aside_live(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """A checkpoint written under the previous default (rgb+centred) is another net's under the
+    new one (rgb+detail): `replay --resume` refuses it (CheckpointError, exit 65), `vegbot run`'s
+    learner sets it aside and starts afresh, and under its own colour input it still resumes."""
+    import logging
+
+    from daemon.learn.process import LearnerProcess
+
+    old = trained(tmp_path, "rgb+centred", steps=2)
+    old.save_checkpoint()
+    written = (tmp_path / "checkpoint.pt").read_bytes()
+    new_default = replace(old.cfg, input_colour=LearnConfig().input_colour)
+    with pytest.raises(CheckpointError, match="input_colour"):
+        Trainer(new_default, tmp_path).load_checkpoint()
+    assert (tmp_path / "checkpoint.pt").read_bytes() == written  # refused, left untouched
+    assert Trainer(old.cfg, tmp_path).load_checkpoint()
+    with caplog.at_level(logging.ERROR, logger="vegbot.learn"):
+        LearnerProcess(new_default, tmp_path, 30.0, resume=True, deterministic=False).close()
+    aside = list(tmp_path.glob("checkpoint.pt.bad-*"))
+    assert len(aside) == 1 and aside[0].read_bytes() == written
+    assert any("learning starts afresh" in r.getMessage() for r in caplog.records)
 
 
 def test_a_bad_value_exits_78_naming_the_key(tmp_path: Path) -> None:

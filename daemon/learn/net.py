@@ -51,7 +51,7 @@ class ColourInput(nn.Module):
         offset = offset[:, None] - offset[None, :]
         taps = torch.exp(-0.5 * (offset / sigma) ** 2) * (offset.abs() <= int(3 * sigma))
         # The Gaussian as a banded S x S matrix, so that blurring rows and columns is two matrix
-        # products: ONNX Runtime's grouped convolutions cost 1 ms more for 8 crops, these 0.1 ms.
+        # products: in ONNX Runtime grouped convolutions cost 1 ms more for 8 crops, these 0.25.
         self.register_buffer("blur", taps / taps[size // 2].sum(), persistent=False)
         self.blur: torch.Tensor
 

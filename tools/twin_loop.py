@@ -2,7 +2,7 @@
 jets, the worker's picks and a task change, with the numbers docs/jets.md reports.
 
     .venv/bin/python tools/twin_loop.py [--minutes 10] [--seed 0] [--task 1] [--change-to 2]
-        [--no-change] [--worker-error 0.02] [--change-after-open-s 90] [--fps 15]
+        [--no-change] [--speed-changes] [--worker-error 0.02] [--change-after-open-s 90] [--fps 15]
         [--px-per-cm 6 --frame-size 320x240]
         [--realtime-priority 10] [--module-priority 20] [--state-dir DIR]
 
@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--task", type=int, default=d.task)
     ap.add_argument("--change-to", type=int, default=d.change_to)
     ap.add_argument("--no-change", action="store_true")
+    ap.add_argument("--speed-changes", action="store_true",
+                    help="the belt's speed varies 30-70 cm/s with ramps and 2-8 s stops")
     ap.add_argument("--worker-error", type=float, default=d.worker_error)
     ap.add_argument("--change-after-open-s", type=float, default=d.change_after_open_s)
     ap.add_argument("--fps", type=float, default=d.fps)
@@ -52,7 +54,8 @@ def main() -> None:
                         format="%(asctime)s %(name)s: %(message)s")
     opts = LoopOptions(minutes=a.minutes, seed=a.seed, task=a.task, fps=a.fps,
                        change_to=None if a.no_change else a.change_to,
-                       worker_error=a.worker_error, change_after_open_s=a.change_after_open_s,
+                       worker_error=a.worker_error, speed_changes=a.speed_changes,
+                       change_after_open_s=a.change_after_open_s,
                        realtime_priority=a.realtime_priority,
                        module_priority=a.module_priority, px_per_cm=a.px_per_cm,
                        width=width, height=height)

@@ -70,6 +70,7 @@ class LoopOptions:
     change_to: int | None = 2  # the worker's task after the change; None: no change
     change_after_open_s: float = 90.0  # the change comes this long after the gate first opens
     end_after_s: float = 20.0  # the story ends this long after the gate closes on the change
+    speed_changes: bool = False  # the simulator's belt: 30-70 cm/s with ramps, and full stops
     fps: float = 15.0
     px_per_cm: float = 6.0
     width: int = 320
@@ -218,7 +219,8 @@ def run_loop(opts: LoopOptions, state_dir: Path,
     cv2.setNumThreads(1)  # as live: a whole frame interval per frame is enough
     sim = SimOptions(minutes=opts.minutes, seed=opts.seed, task=opts.task, fps=opts.fps,
                      worker_error=opts.worker_error, px_per_cm=opts.px_per_cm,
-                     width=opts.width, height=opts.height, distance_cm=opts.distance_cm)
+                     width=opts.width, height=opts.height, distance_cm=opts.distance_cm,
+                     speed_changes=opts.speed_changes)
     # Each asked for on its own: under LimitRTPRIO=10 the module's 20 is refused while the
     # writer's 10, what a packhouse unit runs with, is granted.
     def refused(prio: int, who: str) -> bool:

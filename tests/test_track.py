@@ -78,6 +78,25 @@ def test_clipped_object_parked_at_the_edge_is_placed_by_its_own_edge():
     assert belt.speed_cm_s < 1.0  # the clipped edge alone showed the stop
 
 
+def test_a_cut_blob_tells_the_speed_only_when_no_whole_view_does():
+    # One object entering, cut by the edge, whose box edge runs ahead (a cut blob's box turns
+    # and grows as more of it shows), beside a whole object moving 15 px a frame.
+    def entering(f):
+        right = 20 + 25 * f  # the box's own edge: 25 px a frame, not the belt's 15
+        return Blob(right / 2, 100, right, 42, 0.0, 42.0 * right, True)
+
+    geom = BeltFrame("+x", PPC, 640, 480)
+    tr = Tracker("anterior", TrackConfig(), geom, BeltMotion(37.5))
+    both, alone = [], []
+    for f in range(4):
+        both += tr.update(f, f / 30, [blob(300 + 15 * f, 300), entering(f)]).speed_samples
+    assert both and all(v == pytest.approx(37.5) for v in both)
+    tr = Tracker("anterior", TrackConfig(), geom, BeltMotion(37.5))
+    for f in range(4):
+        alone += tr.update(f, f / 30, [entering(f)]).speed_samples
+    assert alone and all(v == pytest.approx(62.5) for v in alone)  # all there is: it counts
+
+
 def test_short_blips_are_not_tracks():
     frames = [[blob(300, 240)]] * 2 + [[]] * 10
     dets, finished, _, tr = run(frames)

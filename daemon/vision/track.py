@@ -129,6 +129,7 @@ class Tracker:
         coasting = self._merged(t, blobs, matched)
         taken = set()
         owner: list[Track | None] = [None] * len(blobs)
+        edge_samples: list[float] = []
         for track, j in matched:
             prev = track.last
             if track.id in coasting:
@@ -140,7 +141,14 @@ class Tracker:
             taken.add(j)
             owner[j] = track
             if not (obs.coasted or prev.coasted):
-                self._speed_sample(prev, obs, out.speed_samples)
+                self._speed_sample(prev, obs, out.speed_samples, edge_samples)
+        if not out.speed_samples:
+            # An object cut by the edge of the view tells the speed by its own edge only: the
+            # box of a cut blob turns and grows as more of it shows (on the twin such samples
+            # scattered ten times wider than whole views, and ran fast by 7 %). So they count
+            # only in a frame with no whole view, where they are all there is (an object
+            # parked across the edge still tells of a stop).
+            out.speed_samples = edge_samples
         for track in self.active:
             if track.id in coasting and track.last.frame != frame:
                 track.obs.append(self._coasted(track, frame, t))
@@ -276,7 +284,8 @@ class Tracker:
         by_id = {track.id: track for track in self.active}
         return [(by_id[tid], j) for tid, j in greedy_pairs(candidates)]
 
-    def _speed_sample(self, prev: Observation, obs: Observation, samples: list[float]) -> None:
+    def _speed_sample(self, prev: Observation, obs: Observation, samples: list[float],
+                      edge_samples: list[float]) -> None:
         if obs.t <= prev.t:
             return
         a, b = prev.blob, obs.blob
@@ -289,8 +298,9 @@ class Tracker:
             if entering_a != entering_b:
                 return
             moved = self._true_edge(b, entering_b) - self._true_edge(a, entering_a)
-        else:
-            moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
+            edge_samples.append(moved / (obs.t - prev.t))
+            return
+        moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
         samples.append(moved / (obs.t - prev.t))
 
     def _entering(self, blob: Blob) -> bool:

@@ -181,3 +181,29 @@ def test_one_object_with_a_jittering_edge_keeps_the_belt_travel(sigma_cm):
         true = _lone_object(belt, list(rng.normal(0.0, sigma_cm, 300)))
         ratio = belt.travel(1 / FPS, 299 / FPS) / (true[299] - true[1])
         assert 0.97 <= ratio <= 1.03, (seed, ratio)
+
+
+def test_a_steady_belt_extrapolates_by_its_speed_over_a_longer_window():
+    # Three objects, each sample 1 cm/s of noise, at 15 fps: the travel predicted 0.2 s ahead
+    # (a jet's commit) is what the fit's speed and acceleration make of a few noisy knots.
+    # Fit over 0.3 s alone, its error was 0.156 cm rms (3 ms at 50 cm/s), a false
+    # acceleration now and then; over the steady second, 0.104 cm.
+    errs = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        belt = BeltMotion(50.0)
+        for k in range(15 * 8):
+            belt.advance(k / 15, list(50.0 + rng.normal(0.0, 1.0, 3)))
+            if k > 30:
+                errs.append(belt.odometer(k / 15 + 0.2) - belt.odometer(k / 15) - 10.0)
+    assert float(np.sqrt(np.mean(np.square(errs)))) < 0.125
+
+
+def test_a_ramp_that_begins_leaves_the_steady_window():
+    # 50 cm/s for 3 s, then slowing at 20 cm/s^2: within 0.4 s the speed follows the ramp
+    # (the long line over the steady second would still say ~48 cm/s).
+    speeds = [50.0] * 45 + [50.0 - 20.0 * (k + 0.5) / 15 for k in range(6)]
+    belt = BeltMotion(50.0)
+    for k, v in enumerate(speeds):
+        belt.advance(k / 15, [v, v, v])
+    assert belt.speed_cm_s == pytest.approx(50.0 - 20.0 * 6 / 15, abs=0.2)

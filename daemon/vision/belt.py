@@ -71,7 +71,9 @@ class BeltMotion:
     `fit_s`, at least three ticks) at the last measured tick. They extrapolate the odometer
     beyond it, the acceleration no further ahead than the time it was measured over: within a
     ramp of the belt drive the fit is exact, so a prediction a tenth of a second ahead (the
-    jets) does not lag the ramp. With nothing to measure, the extrapolation goes on (and
+    jets) does not lag the ramp. Where the belt ran steady for `steady_s` (a second, about the
+    shortest ramp of a belt drive), the speed is a straight line over that longer window
+    instead (`_steady`). With nothing to measure, the extrapolation goes on (and
     `measured_t` says since when)."""
 
     REL_TOL = 0.25  # a belt's speed does not change by a quarter within one frame, except by
@@ -84,7 +86,8 @@ class BeltMotion:
     # drive longer than this to happen, so a shorter gap hides no stop).
     GUESS_S = 0.5
 
-    def __init__(self, nominal_cm_s: float, history_s: float = 600.0, fit_s: float = 0.3) -> None:
+    def __init__(self, nominal_cm_s: float, history_s: float = 600.0, fit_s: float = 0.3,
+                 steady_s: float = 1.0) -> None:
         self.speed_cm_s = nominal_cm_s
         self.accel_cm_s2 = 0.0
         self._nominal = nominal_cm_s
@@ -93,6 +96,7 @@ class BeltMotion:
         self._v: list[float | None] = []  # measured velocity of the segment ending at each knot
         self._history_s = history_s
         self._fit_s = fit_s
+        self._steady_s = steady_s
         # The extrapolation starts at (t, odometer) of the last measured tick, with speed_cm_s
         # and accel_cm_s2; the acceleration reaches no further than the time it was fit over.
         self._anchor = (0.0, 0.0)
@@ -276,9 +280,39 @@ class BeltMotion:
                 else:
                     self.speed_cm_s, self.accel_cm_s2 = float(coef[1]), a
                     self._reach_s = float(-tau[0])
+                steady = self._steady() if known else None
+                if steady is not None:
+                    self.speed_cm_s, self.accel_cm_s2, self._reach_s = steady, 0.0, 0.0
                 return
             n -= 1
         self.speed_cm_s, self.accel_cm_s2, self._reach_s = last, 0.0, 0.0
+
+    def _steady(self) -> float | None:
+        """The speed of a belt that ran steady over the last steady_s: a straight line through
+        all its knots, or None where it did not run steady.
+
+        Steady: a parabola over the window shows no acceleration out of its own noise (twice
+        its standard error), so no ramp began or ended inside it (a stop's kink bends it far
+        out of its noise). Not also "the line fits as well as the short fit usually does": the
+        odometer integrates each tick's noise, so a longer line strays further from its knots,
+        and that test refused most steady windows on the twin. Then the
+        speed averages three times the ticks the short fit has, and no acceleration is guessed
+        from a few noisy knots: over 0.3 s alone, on the closed-loop twin, a parabola through
+        five knots found a "significant" 37 cm/s^2 on a constant belt, and the objects then
+        between the views were placed 4 cm off at the jet."""
+        n = len(self._t) - bisect.bisect_left(self._t, self._t[-1] - self._steady_s)
+        if n <= 2 * self.MIN_FIT or self._t[-1] - self._t[-n] < 2 * self._fit_s:
+            return None
+        tau = np.array(self._t[-n:]) - self._t[-1]
+        odo = np.array(self._odo[-n:]) - self._odo[-1]
+        quad = np.vander(tau, 3)
+        coef, *_ = np.linalg.lstsq(quad, odo, rcond=None)
+        resid = odo - quad @ coef
+        cov = float(resid @ resid) / (n - 3) * np.linalg.pinv(quad.T @ quad)
+        if abs(2.0 * float(coef[0])) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
+            return None
+        line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
+        return float(line[0])
 
     # --- reading -----------------------------------------------------------------------------
 

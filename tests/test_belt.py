@@ -207,3 +207,20 @@ def test_a_ramp_that_begins_leaves_the_steady_window():
     for k, v in enumerate(speeds):
         belt.advance(k / 15, [v, v, v])
     assert belt.speed_cm_s == pytest.approx(50.0 - 20.0 * 6 / 15, abs=0.2)
+
+
+def test_one_jittering_object_keeps_the_speed_of_the_belt():
+    # A lone object at 50 cm/s whose centre jitters by a pixel (6 px/cm, 15 fps): its samples
+    # swing by 2.5-5 cm/s, and the short fit followed them. Travel predicted 0.5 s ahead (an
+    # object between the views, nothing else in sight) erred 1.5-1.75 cm rms per seed; over
+    # the steady second 0.06-0.38 cm.
+    errs = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        jitter = rng.choice([-1.0, 0.0, 1.0], 150) / 6
+        belt = BeltMotion(50.0)
+        for k in range(150):
+            belt.advance(k / 15, [50.0 + (jitter[k] - jitter[k - 1]) * 15] if k else [])
+            if k > 30:
+                errs.append(belt.odometer(k / 15 + 0.5) - belt.odometer(k / 15) - 25.0)
+    assert float(np.sqrt(np.mean(np.square(errs)))) < 0.5

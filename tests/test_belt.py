@@ -224,3 +224,27 @@ def test_one_jittering_object_keeps_the_speed_of_the_belt():
             if k > 30:
                 errs.append(belt.odometer(k / 15 + 0.5) - belt.odometer(k / 15) - 25.0)
     assert float(np.sqrt(np.mean(np.square(errs)))) < 0.5
+
+
+# Recorded on the closed-loop twin (seed 1, 50 cm/s, 15 fps; tools/twin_loop.py): each tick's
+# speed samples over 2.6 s, the last two from one object's cut edge as it left the anterior
+# view; then nothing was in view of either camera for 0.7 s.
+_LEAVING = [[50.0, 50.96], [50.0, 50.0], [50.0], [50.0], [50.0], [50.0, 50.0], [55.0, 50.0],
+            [50.0], [50.0, 52.41], [45.0], [52.5], [52.5], [50.0], [50.0, 50.0], [50.0, 45.0],
+            [50.0, 55.0], [50.0, 45.0], [49.78, 50.0, 52.5], [50.0, 50.0], [50.0, 50.0],
+            [49.97, 50.0], [50.0, 50.71], [50.0, 49.29], [50.0, 50.0], [50.71], [50.0, 50.0],
+            [50.0, 49.33], [50.0, 50.0], [50.0, 50.67], [50.0], [50.0], [50.0], [50.0], [50.0],
+            [50.0], [50.0], [50.0], [], [48.35], [57.45]]
+
+
+def test_the_last_sample_before_an_empty_view_does_not_set_the_speed():
+    # The short fit's window found no parabola within its usual residual and fell back to the
+    # last segment alone: 57.45 cm/s, and the 0.7 s with nothing in view put the odometer
+    # 5.2 cm ahead of the belt (the objects between the views 100 ms early at the jet). The
+    # belt had run steady over the last second: its line says 50.1 cm/s.
+    belt = BeltMotion(50.0)
+    for k, samples in enumerate(_LEAVING):
+        belt.advance(k / 15, samples)
+    now = (len(_LEAVING) - 1) / 15
+    assert belt.speed_cm_s == pytest.approx(50.0, abs=0.5)
+    assert belt.odometer(now + 0.7) - belt.odometer(now) == pytest.approx(35.0, abs=0.35)

@@ -244,6 +244,14 @@ class BeltMotion:
         self._fit(v)
 
     def _fit(self, last: float) -> None:
+        """Speed and acceleration at the last knot: over the steady window where the belt ran
+        steady (`_steady`), else the short fit (`_fit_short`)."""
+        self._fit_short(last)
+        steady = self._steady() if len(self._residuals) >= 10 else None
+        if steady is not None:
+            self.speed_cm_s, self.accel_cm_s2, self._reach_s = steady, 0.0, 0.0
+
+    def _fit_short(self, last: float) -> None:
         """Speed and acceleration at the last knot: a parabola through the odometer over the
         last fit_s (knots without a measurement lie on the prediction). Where it does not fit
         (its residual well above the usual, so the belt changed course inside the window: a
@@ -280,9 +288,6 @@ class BeltMotion:
                 else:
                     self.speed_cm_s, self.accel_cm_s2 = float(coef[1]), a
                     self._reach_s = float(-tau[0])
-                steady = self._steady() if known else None
-                if steady is not None:
-                    self.speed_cm_s, self.accel_cm_s2, self._reach_s = steady, 0.0, 0.0
                 return
             n -= 1
         self.speed_cm_s, self.accel_cm_s2, self._reach_s = last, 0.0, 0.0

@@ -181,3 +181,70 @@ def test_one_object_with_a_jittering_edge_keeps_the_belt_travel(sigma_cm):
         true = _lone_object(belt, list(rng.normal(0.0, sigma_cm, 300)))
         ratio = belt.travel(1 / FPS, 299 / FPS) / (true[299] - true[1])
         assert 0.97 <= ratio <= 1.03, (seed, ratio)
+
+
+def test_a_steady_belt_extrapolates_by_its_speed_over_a_longer_window():
+    # Three objects, each sample 1 cm/s of noise, at 15 fps: the travel predicted 0.2 s ahead
+    # (a jet's commit) is what the fit's speed and acceleration make of a few noisy knots.
+    # Fit over 0.3 s alone, its error was 0.156 cm rms (3 ms at 50 cm/s), a false
+    # acceleration now and then; over the steady second, 0.104 cm.
+    errs = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        belt = BeltMotion(50.0)
+        for k in range(15 * 8):
+            belt.advance(k / 15, list(50.0 + rng.normal(0.0, 1.0, 3)))
+            if k > 30:
+                errs.append(belt.odometer(k / 15 + 0.2) - belt.odometer(k / 15) - 10.0)
+    assert float(np.sqrt(np.mean(np.square(errs)))) < 0.125
+
+
+def test_a_ramp_that_begins_leaves_the_steady_window():
+    # 50 cm/s for 3 s, then slowing at 20 cm/s^2: within 0.4 s the speed follows the ramp
+    # (the long line over the steady second would still say ~48 cm/s).
+    speeds = [50.0] * 45 + [50.0 - 20.0 * (k + 0.5) / 15 for k in range(6)]
+    belt = BeltMotion(50.0)
+    for k, v in enumerate(speeds):
+        belt.advance(k / 15, [v, v, v])
+    assert belt.speed_cm_s == pytest.approx(50.0 - 20.0 * 6 / 15, abs=0.2)
+
+
+def test_one_jittering_object_keeps_the_speed_of_the_belt():
+    # A lone object at 50 cm/s whose centre jitters by a pixel (6 px/cm, 15 fps): its samples
+    # swing by 2.5-5 cm/s, and the short fit followed them. Travel predicted 0.5 s ahead (an
+    # object between the views, nothing else in sight) erred 1.5-1.75 cm rms per seed; over
+    # the steady second 0.06-0.38 cm.
+    errs = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        jitter = rng.choice([-1.0, 0.0, 1.0], 150) / 6
+        belt = BeltMotion(50.0)
+        for k in range(150):
+            belt.advance(k / 15, [50.0 + (jitter[k] - jitter[k - 1]) * 15] if k else [])
+            if k > 30:
+                errs.append(belt.odometer(k / 15 + 0.5) - belt.odometer(k / 15) - 25.0)
+    assert float(np.sqrt(np.mean(np.square(errs)))) < 0.5
+
+
+# Recorded on the closed-loop twin (seed 1, 50 cm/s, 15 fps; tools/twin_loop.py): each tick's
+# speed samples over 2.6 s, the last two from one object's cut edge as it left the anterior
+# view; then nothing was in view of either camera for 0.7 s.
+_LEAVING = [[50.0, 50.96], [50.0, 50.0], [50.0], [50.0], [50.0], [50.0, 50.0], [55.0, 50.0],
+            [50.0], [50.0, 52.41], [45.0], [52.5], [52.5], [50.0], [50.0, 50.0], [50.0, 45.0],
+            [50.0, 55.0], [50.0, 45.0], [49.78, 50.0, 52.5], [50.0, 50.0], [50.0, 50.0],
+            [49.97, 50.0], [50.0, 50.71], [50.0, 49.29], [50.0, 50.0], [50.71], [50.0, 50.0],
+            [50.0, 49.33], [50.0, 50.0], [50.0, 50.67], [50.0], [50.0], [50.0], [50.0], [50.0],
+            [50.0], [50.0], [50.0], [], [48.35], [57.45]]
+
+
+def test_the_last_sample_before_an_empty_view_does_not_set_the_speed():
+    # The short fit's window found no parabola within its usual residual and fell back to the
+    # last segment alone: 57.45 cm/s, and the 0.7 s with nothing in view put the odometer
+    # 5.2 cm ahead of the belt (the objects between the views 100 ms early at the jet). The
+    # belt had run steady over the last second: its line says 50.1 cm/s.
+    belt = BeltMotion(50.0)
+    for k, samples in enumerate(_LEAVING):
+        belt.advance(k / 15, samples)
+    now = (len(_LEAVING) - 1) / 15
+    assert belt.speed_cm_s == pytest.approx(50.0, abs=0.5)
+    assert belt.odometer(now + 0.7) - belt.odometer(now) == pytest.approx(35.0, abs=0.35)

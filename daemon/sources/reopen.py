@@ -137,6 +137,7 @@ class ReopeningCamera(FrameSource):
         inner, self._inner = self._inner, None
         if inner is not None:
             self.stats.corrupt += inner.stats.corrupt
+            self.stats.stamp_refused += inner.stats.stamp_refused
             inner.close()
         if self.gone is not None:
             # Reopened, then lost again before a single frame (a flapping hub, a camera that

@@ -1,10 +1,11 @@
 """Frame sources: a V4L2 camera, a video file, an image folder — one interface, one clock.
 
 Files and folders are stamped from the frame index and the scene's fps, so a replay is
-deterministic; a live camera is stamped from time.monotonic() at grab. Unreadable frames, and
-decoded frames that are no picture (daemon.sources.integrity: flat, torn, garbled), are counted
-and skipped; their index is kept, so the clock does not move. Only a source that cannot be opened
-at all, or a camera that stops answering, is an error."""
+deterministic; a live camera is stamped with the driver's buffer time (time.monotonic()'s clock),
+or at grab where the driver gives none it can trust (daemon.sources.capture_stamp). Unreadable
+frames, and decoded frames that are no picture (daemon.sources.integrity: flat, torn, garbled),
+are counted and skipped; their index is kept, so the clock does not move. Only a source that
+cannot be opened at all, or a camera that stops answering, is an error."""
 
 from __future__ import annotations
 
@@ -13,14 +14,16 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
 from daemon.errors import SourceError
+from daemon.sources.capture_stamp import CaptureStamper
 from daemon.sources.integrity import FrameCheck
 from daemon.sources.stamps import load_timestamps
 
@@ -45,6 +48,8 @@ class SourceStats:
     corrupt: int = 0  # frames that could not be decoded, skipped
     # decoded frames that are no picture, skipped, by defect (daemon.sources.integrity.DEFECTS)
     rejected_by: dict[str, int] = field(default_factory=dict)
+    # live frames stamped at grab because the driver's buffer stamp was refused (capture_stamp)
+    stamp_refused: int = 0
     check: FrameCheck = field(default_factory=FrameCheck, repr=False, compare=False)
 
     @property
@@ -191,13 +196,18 @@ class V4L2Source(FrameSource):
 
     MAX_CONSECUTIVE_FAILURES = 15  # ~0.5 s of nothing: the camera is gone
 
-    def __init__(self, device: str, fps: float, width: int = 640, height: int = 480) -> None:
+    def __init__(self, device: str, fps: float, width: int = 640, height: int = 480, *,
+                 capture: Any = None, clock: Callable[[], float] = time.monotonic) -> None:
+        """capture: an opened cv2.VideoCapture-like object instead of opening `device` (tests);
+        clock: the clock the driver stamps on, CLOCK_MONOTONIC (tests give their own)."""
         self.name = device
         self.stats = SourceStats()
+        self._clock = clock
+        self._stamper = CaptureStamper(device)
         index = int(device) if device.isdigit() else device
-        if isinstance(index, str) and not Path(device).exists():
+        if capture is None and isinstance(index, str) and not Path(device).exists():
             raise SourceError(f"{device}: camera device not found")
-        self._cap = cv2.VideoCapture(index, cv2.CAP_V4L2)
+        self._cap = cv2.VideoCapture(index, cv2.CAP_V4L2) if capture is None else capture
         if not self._cap.isOpened():
             raise SourceError(f"{device}: cannot open camera (busy, or not a V4L2 capture device)")
         self._cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*"MJPG"))
@@ -210,14 +220,14 @@ class V4L2Source(FrameSource):
             float(self._cap.get(cv2.CAP_PROP_FPS)),
         )
         log.info("%s", self.describe())
-        self._t0 = time.monotonic()
+        self._t0 = clock()
 
     def __iter__(self) -> Iterator[Frame]:
         index = 0
         failures = 0
         while True:
             grabbed = self._cap.grab()
-            t = time.monotonic() - self._t0
+            grab_s = self._clock()
             ok, image = self._cap.retrieve() if grabbed else (False, None)
             if not ok or image is None:
                 failures += 1
@@ -226,8 +236,12 @@ class V4L2Source(FrameSource):
                     raise SourceError(f"{self.name}: camera stopped delivering frames (unplugged?)")
                 continue
             failures = 0
+            # After the grab, before the next one: CAP_PROP_POS_MSEC is the grabbed buffer's.
+            stamp = self._stamper.stamp(grab_s, float(self._cap.get(cv2.CAP_PROP_POS_MSEC)))
+            if stamp.refused is not None:
+                self.stats.stamp_refused += 1
             if self.stats.accept(image):
-                yield Frame(index, t, image)
+                yield Frame(index, stamp.t - self._t0, image)
             index += 1
 
     def describe(self) -> str:

@@ -4,7 +4,9 @@ Klipper's `clocksync.py` is the model: every clock has a name, and nothing conve
 one base to another except through this module. Four bases:
 
 - **source_s**: a frame's stamp as its source gave it. A file or folder stamps `index / fps`; a
-  live camera (or paced file) stamps `time.monotonic()` minus its own opening time.
+  live camera stamps its capture moment as the driver saw it (the V4L2 buffer's stamp, on
+  time.monotonic()'s clock; daemon.sources.capture_stamp), a paced file the moment it is
+  "grabbed", each minus its own opening time.
 - **run_s** (the pipeline clock, the `t` of every event): source_s moved onto the run's common
   origin (both cameras share t = 0) by `rebase`; a frame a camera lost is a gap in the stamps,
   never a guessed correction (docs/clock.md).

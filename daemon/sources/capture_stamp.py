@@ -1,5 +1,5 @@
 """A live frame's capture moment: the driver's buffer stamp where it can be trusted, else the
-moment grab() returned.
+moment grab() returned (moved onto the driver's clock once it has given a stamp).
 
 Why not the grab time alone: grab() returns after exposure, USB transfer, and however long the
 frame waited in the driver's queue of buffers (OpenCV's V4L2 backend queues 4 by default and
@@ -44,8 +44,8 @@ class CaptureStamper:
 
     A frame whose driver stamp is refused is stamped at its grab time less the least delay
     seen so far between a driver stamp and its grab (0 before any): the grab time moved onto
-    the driver's clock, never earlier than a capture this camera has shown. Plain grab time
-    would be late by the whole latency next to frames stamped by the driver, so one refused
+    the driver's clock, when the frame was captured had it come as fast as any has. Plain grab
+    time would be late by the whole latency next to frames stamped by the driver, so one refused
     frame would give the belt a tick too long and the next one too short (a velocity off by the
     latency over the period, 60 % at 20 ms and 30 fps), and where the latency exceeds a period
     every driver stamp after it would come before it and be refused in turn. The least delay

@@ -63,13 +63,15 @@ class FakeCapture:
         pass
 
 
-def run(frames: list[tuple[float, float]]) -> tuple[V4L2Source, list[float]]:
+def run(frames: list[tuple[float, float]], given: int | None = None
+        ) -> tuple[V4L2Source, list[float]]:
     """The frames' stamps as time.monotonic() readings (source stamp + the source's origin, as
-    daemon.sources.capture rebases them)."""
+    daemon.sources.capture rebases them); given: how many frames come out (all, unless said)."""
     cap = FakeCapture(frames)
     src = V4L2Source("/dev/video0", 30.0, capture=cap, clock=cap.clock)
-    got = list(islice(src, len(frames)))
-    assert len(got) == len(frames)
+    want = len(frames) if given is None else given
+    got = list(islice(src, want))  # the fake's end is a camera that stopped: never reached
+    assert len(got) == want
     origin = clock_origin(src)
     assert origin == T0
     return src, [origin + f.t for f in got]
@@ -149,6 +151,19 @@ def test_a_camera_whose_first_stamps_are_missing_takes_the_drivers_when_they_com
     src, got = run(list(zip(g, d, strict=True)))
     assert got == pytest.approx([g[0], g[1], g[2] - late, g[3] - late], abs=1e-9)
     assert src.stats.stamp_refused == 2
+
+
+def test_a_camera_later_than_a_period_whose_first_stamps_are_missing_still_takes_the_drivers():
+    # 40 ms late at 30 fps: the first driver stamp comes before the grab time the frame before
+    # it was given. That one frame is not given (its time would not come after the last); every
+    # later one is the driver's. Judged against the last grab-time stamp, all 60 were refused.
+    g = grabs(60)
+    d = [0.0, 0.0] + [(t - LATENCY) * 1000 for t in g[2:]]
+    src, got = run(list(zip(g, d, strict=True)), given=59)
+    assert got == pytest.approx([g[0], g[1]] + [t - LATENCY for t in g[3:]], abs=1e-9)
+    assert src.stats.stamp_refused == 2
+    assert src.stats.rejected_by == {"stamp": 1}
+    assert np.all(np.diff(got) > 0)
 
 
 def test_which_stamp_is_used_is_said_at_start_and_at_the_first_change_only(caplog):

@@ -257,6 +257,12 @@ class LiveDaemon:
         gone = outages_text(self.captures)
         if gone:
             line += f"; {gone}"
+        refused = {n: c.source.stamps_refused() for n, c in self.captures.items()}
+        if any(refused.values()):
+            # Grab-time stamps are late by the camera's latency: against a camera on driver
+            # stamps, the pair's clocks then differ by it (docs/clock.md).
+            line += "; frames stamped at grab: " + ", ".join(
+                f"{n} {k}" for n, k in refused.items() if k)
         if self.audit.dropped:
             line += f"; {self.audit.dropped} audit rows lost to a full disk"
         if self.jets is not None and self.jets.cfg.jets.mode != "observe":

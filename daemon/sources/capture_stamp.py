@@ -35,7 +35,7 @@ MAX_AGE_S = 1.0
 
 
 class Stamp(NamedTuple):
-    t: float  # time.monotonic() seconds
+    t: float | None  # time.monotonic() seconds; None: the frame is not to be given (see below)
     refused: str | None  # why the driver's stamp was not used, or None when it was
 
 
@@ -52,6 +52,15 @@ class CaptureStamper:
     only falls, so the stamps strictly increase (each is at most its grab time less the least
     delay, and grabs increase).
 
+    A driver stamp is judged against the driver's last one, not against the last frame's
+    stamp: judged against a grab-time stamp, a camera whose first frames came unstamped would
+    refuse every later driver stamp for the whole run once its latency exceeds a period (each
+    comes before the grab time of the frame before it). The one place where an accepted driver
+    stamp can still fall at or before the last frame's is the switch from grab time to the
+    driver's clock; that frame is not given at all (its t is None, counted by the caller as a
+    frame lost to its stamp), so the stream's times strictly increase and no belt tick is made
+    shorter than the capture said.
+
     Says in the log what it stamps with at the first frame and at the first change; later
     changes are counted by the caller only (SourceStats.stamp_refused)."""
 
@@ -60,7 +69,8 @@ class CaptureStamper:
         self.using: str | None = None  # what the last frame was stamped with
         self.least_delay: float | None = None  # s, grab minus driver stamp, over those taken
         self._changed = False
-        self._last: float | None = None
+        self._last: float | None = None  # the last stamp given
+        self._last_driver: float | None = None  # the last driver stamp taken
 
     def stamp(self, grab_s: float, driver_ms: float) -> Stamp:
         """grab_s: time.monotonic() just after grab() returned; driver_ms: CAP_PROP_POS_MSEC read
@@ -71,12 +81,18 @@ class CaptureStamper:
             delay = grab_s - t
             self.least_delay = delay if self.least_delay is None else min(self.least_delay,
                                                                           delay)
+            self._last_driver = t
         else:
             t = grab_s - (self.least_delay or 0.0)
             if self._last is not None and t <= self._last:
                 t = grab_s  # not reached (see the class's note); the grab time always is later
+        if self._last is not None and t <= self._last:
+            # Only at the switch onto the driver's clock after grab-time stamps (class note).
+            stamp = Stamp(None, why)
+            self._say(DRIVER, grab_s, t, why)
+            return stamp
         stamp = Stamp(t, why)
-        self._say(DRIVER if why is None else GRAB, grab_s, stamp)
+        self._say(DRIVER if why is None else GRAB, grab_s, t, why)
         self._last = t
         return stamp
 
@@ -90,13 +106,13 @@ class CaptureStamper:
             return f"stamp {driver_s - grab_s:.3f} s after grab: not CLOCK_MONOTONIC"
         if grab_s - driver_s > MAX_AGE_S:
             return f"stamp {grab_s - driver_s:.3g} s before grab: not CLOCK_MONOTONIC"
-        if self._last is not None and driver_s <= self._last:
-            # A repeated stamp, or one before the last frame's: the stream's times must
-            # strictly increase.
-            return f"stamp {self._last - driver_s:.3f} s not after the last frame's"
+        if self._last_driver is not None and driver_s <= self._last_driver:
+            # A repeated stamp, or one before the last one the driver gave: a capture moment
+            # comes after the one before it.
+            return f"stamp {self._last_driver - driver_s:.3f} s not after the driver's last"
         return None
 
-    def _say(self, using: str, grab_s: float, stamp: Stamp) -> None:
+    def _say(self, using: str, grab_s: float, t: float, why: str | None) -> None:
         before, self.using = self.using, using
         if before == using or (before is not None and self._changed):
             return
@@ -106,14 +122,14 @@ class CaptureStamper:
         if using == DRIVER:
             log.info("%s: frames %sstamped with the driver's buffer time (CLOCK_MONOTONIC; "
                      "this one %.1f ms before grab returned)%s", self.name,
-                     "now " if before else "", 1000 * (grab_s - stamp.t), again,
+                     "now " if before else "", 1000 * (grab_s - t), again,
                      extra={"DEVICE": self.name, "FRAME_STAMP": using})
         elif before is None:
             log.warning("%s: frames stamped when grab() returns, late by the camera's latency "
-                        "and queue: %s", self.name, stamp.refused,
+                        "and queue: %s", self.name, why,
                         extra={"DEVICE": self.name, "FRAME_STAMP": using})
         else:
             log.warning("%s: a frame's driver stamp refused (%s): such frames are stamped at "
-                        "grab less the least delay seen (%.1f ms)%s", self.name, stamp.refused,
-                        1000 * (grab_s - stamp.t), again,
+                        "grab less the least delay seen (%.1f ms)%s", self.name, why,
+                        1000 * (grab_s - t), again,
                         extra={"DEVICE": self.name, "FRAME_STAMP": using})

@@ -97,6 +97,10 @@ class ReopeningCamera(FrameSource):
         inner = self._inner.describe() if self._inner is not None else f"{self.stable}: gone"
         return inner if self.stable == self.configured else f"{inner} (as {self.configured})"
 
+    def stamps_refused(self) -> int:
+        inner = self._inner
+        return self.stats.stamp_refused + (inner.stamps_refused() if inner is not None else 0)
+
     def interrupt(self) -> None:
         """Wake a backoff wait so that iteration ends (called from another thread on stop)."""
         self._interrupt.set()
@@ -138,6 +142,8 @@ class ReopeningCamera(FrameSource):
         if inner is not None:
             self.stats.corrupt += inner.stats.corrupt
             self.stats.stamp_refused += inner.stats.stamp_refused
+            for defect, n in inner.stats.rejected_by.items():
+                self.stats.rejected_by[defect] = self.stats.rejected_by.get(defect, 0) + n
             inner.close()
         if self.gone is not None:
             # Reopened, then lost again before a single frame (a flapping hub, a camera that

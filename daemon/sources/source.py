@@ -78,6 +78,10 @@ class FrameSource:
     def describe(self) -> str:
         raise NotImplementedError
 
+    def stamps_refused(self) -> int:
+        """Frames stamped at grab because the driver's stamp was refused (live cameras only)."""
+        return self.stats.stamp_refused
+
     def close(self) -> None:
         pass
 
@@ -240,7 +244,9 @@ class V4L2Source(FrameSource):
             stamp = self._stamper.stamp(grab_s, float(self._cap.get(cv2.CAP_PROP_POS_MSEC)))
             if stamp.refused is not None:
                 self.stats.stamp_refused += 1
-            if self.stats.accept(image):
+            if stamp.t is None:  # the switch onto the driver's clock (capture_stamp)
+                self.stats.rejected_by["stamp"] = self.stats.rejected_by.get("stamp", 0) + 1
+            elif self.stats.accept(image):
                 yield Frame(index, stamp.t - self._t0, image)
             index += 1
 

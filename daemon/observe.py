@@ -93,9 +93,10 @@ class Observer:
         """Files the track for a label; returns the id the label will come under (another
         track's, when this one is that object's second)."""
         for i, other in enumerate(self.pending):
-            if self._same_object(other, track):
+            if other.id == track.same_as or self._same_object(other, track):
                 # One object, two tracks (it merged with a neighbour for a few frames and the
-                # tracker lost it): one label, under the first id, which its detections carry.
+                # tracker lost it, or the splitter cut it and its pieces were tracked, which the
+                # tracker says in same_as): one label, under the first id.
                 self.pending[i] = _stitch(other, track)
                 self.stats.stitched += 1
                 return other.id
@@ -119,6 +120,14 @@ class Observer:
         return near and _chroma_gap(a, b) <= self.cfg.chroma_tolerance
 
     def add_posterior(self, track: TrackSummary) -> None:
+        for p in self.posterior:
+            if p.track.id == track.same_as:
+                # Two pieces of one object: one posterior object, so one anterior track at most
+                # is proved present by it, and no stranger takes the spare piece for itself.
+                if not p.claimed and track.hits > p.track.hits:
+                    p.track = replace(track, id=p.track.id)
+                self.stats.stitched += 1
+                return
         self.posterior.append(_Posterior(track))
 
     @property

@@ -233,3 +233,20 @@ def test_a_match_found_across_an_unseen_stop_does_not_move_the_distance_correcti
     obs.add_posterior(summary(4, "posterior", mark + 90.3, across=-4.1))
     labels, _ = drive(belt, obs, 8.0, t0=t)
     assert [(e["track"], e["removed"], e["posterior_track"]) for e in labels] == [(3, False, 4)]
+
+
+def test_a_track_the_tracker_calls_a_piece_of_another_shares_its_label():
+    # The two tracks overlap in time (the splitter cut the object for a few frames), so only
+    # the tracker's word joins them: one label, under the first id.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    first = replace(summary(1, "anterior", 10.0), first_frame=0, last_frame=20, hits=12)
+    piece = replace(summary(2, "anterior", 10.5), first_frame=10, last_frame=30, hits=18,
+                    same_as=1)
+    obs.add_anterior(first)
+    assert obs.add_anterior(piece) == 1
+    obs.add_posterior(summary(3, "posterior", 100.0))
+    obs.add_posterior(replace(summary(4, "posterior", 101.0), same_as=3))
+    labels, _ = drive(belt, obs, 4.0)
+    assert [(e["track"], e["removed"]) for e in labels] == [(1, False)]
+    assert len(obs.posterior) <= 1 and obs.stats.orphans == 0

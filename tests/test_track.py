@@ -166,3 +166,40 @@ def test_two_pieces_that_entered_touching_are_not_carried_on_as_two():
     dets, _, _, _ = run(frames, speed=37.5)
     per_frame = [sum(1 for d in dets if d["frame"] == f) for f in range(18, 34)]
     assert per_frame == [1] * 16
+
+
+def _cut_for_a_while(cut_frames):
+    # A 64 x 30 px object at 15 px per frame, whole except in cut_frames, where the splitter
+    # cuts off its left 24 px (the track keeps the bigger piece, a new one takes the smaller).
+    frames = []
+    for f in range(34):
+        x = 60 + 15 * f
+        if f in cut_frames:
+            frames.append([box(x + 12, 240, 40, 30), box(x - 20, 240, 24, 30)])
+        else:
+            frames.append([box(x, 240, 64, 30)])
+    return frames
+
+
+def test_a_young_track_cut_for_a_few_frames_is_one_object_with_its_piece():
+    # Whole for 5 frames (too young to overrule the splitter then), cut for 6, whole again:
+    # the piece became a track of its own, but it was this object.
+    _, finished, _, tr = run(_cut_for_a_while(range(5, 11)), speed=37.5)
+    assert len(finished) == 2
+    piece, whole = sorted(finished, key=lambda s: s.hits)
+    assert piece.same_as is None and whole.same_as == piece.id
+    assert tr.pieces == 1
+
+
+def test_two_touching_objects_that_never_part_are_not_pieces_of_one():
+    # Two 40 px objects side by side along the belt, touching for their whole pass.
+    frames = [[box(100 + 15 * f, 240, 40, 40), box(60 + 15 * f, 240, 40, 40)] for f in range(34)]
+    _, finished, _, tr = run(frames, speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)
+    assert tr.pieces == 0
+
+
+def test_an_object_cut_in_halves_for_its_whole_pass_stays_the_splitter_s_call():
+    # Cut from frame 3 to the end: the two halves' centres lie outside each other's box.
+    _, finished, _, _ = run(_cut_for_a_while(range(3, 34)), speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)

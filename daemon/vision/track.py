@@ -41,6 +41,10 @@ class Track:
     obs: list[Observation] = field(default_factory=list)
     missed: int = 0
     emitted: int = 0  # obs[:emitted] have been written as detection events
+    # Other tracks seen in the same frame as this one with their boxes touching (id -> frames),
+    # and those ever seen with a gap between the boxes: pieces of one object never part.
+    touched: dict[int, int] = field(default_factory=dict)
+    apart: set[int] = field(default_factory=set)
 
     @property
     def last(self) -> Observation:
@@ -70,6 +74,20 @@ class TrackSummary:
     # brightness, so to each camera's exposure and to how bright its belt is.
     chroma: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
     elongation: float = 1.0  # median long / short side of the box: kept when the object turns
+    # An earlier-finished track of this camera that was this same object: the splitter cut the
+    # object for some frames, and the pieces became two tracks that overlap in time. One object,
+    # one label: the observer joins the two.
+    same_as: int | None = None
+
+
+@dataclass(frozen=True)
+class _Footprint:
+    """Where a finished track's object lay on the belt, to tell a piece of it later."""
+
+    mark_cm: float
+    across_cm: float
+    box: tuple[float, float, float]  # w, h, angle of its median-area full view, in pixels
+    chroma: tuple[float, float, float]
 
 
 @dataclass
@@ -80,6 +98,11 @@ class TrackUpdate:
     # The association, per blob of this frame (same order): the id of the track it joined or
     # started, or None when that track ended with this frame.
     blob_tracks: list[int | None] = field(default_factory=list)
+
+
+# Chromaticity distance within which two pieces are one object's colour: the observer's default
+# colour tolerance for one object seen by two cameras, far looser than one camera's two pieces.
+CHROMA_SAME = 0.1
 
 
 class Tracker:
@@ -113,6 +136,9 @@ class Tracker:
         self._ids = ids if ids is not None else itertools.count(1)
         self.active: list[Track] = []
         self.noise_tracks = 0  # tracks that ended before min_hits: flicker, specks
+        self.pieces = 0  # tracks found to be a piece of another track's object (same_as)
+        # Recently finished tracks, oldest first, for the piece test of those finishing later.
+        self._finished: dict[int, _Footprint] = {}
         self.intrusions = 0  # tracks never seen whole: hands and arms reaching over an edge
 
     def update(
@@ -150,6 +176,7 @@ class Tracker:
                 track = Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
                 self.active.append(track)
                 owner[j] = track
+        self._contacts(frame)
         still = []
         for track in self.active:
             if track.obs[-1].frame != frame:
@@ -169,6 +196,55 @@ class Tracker:
         return out
 
     # --- splits and merges over time -----------------------------------------------------------
+
+    def _contacts(self, frame: int) -> None:
+        """Which tracks seen in this frame touch, and which lie apart (boxes grown by 2 px)."""
+        seen = [tr for tr in self.active if tr.last.frame == frame and not tr.last.coasted]
+        for i, a in enumerate(seen):
+            ba = a.last.blob
+            for b in seen[i + 1:]:
+                bb = b.last.blob
+                ra = (ba.box_centre, (ba.w + 2, ba.h + 2), ba.angle)
+                rb = (bb.box_centre, (bb.w + 2, bb.h + 2), bb.angle)
+                far = math.hypot(ba.cx - bb.cx, ba.cy - bb.cy) > ba.radius + bb.radius + 4
+                if far or cv2.rotatedRectangleIntersection(ra, rb)[0] == cv2.INTERSECT_NONE:
+                    a.apart.add(b.id)
+                    b.apart.add(a.id)
+                else:
+                    a.touched[b.id] = a.touched.get(b.id, 0) + 1
+                    b.touched[a.id] = b.touched.get(a.id, 0) + 1
+
+    # Finished tracks kept for the piece test: far more than can touch one object.
+    FOOTPRINTS = 256
+
+    def _piece_of(self, summary: TrackSummary, track: Track, box: tuple[float, float, float]
+                  ) -> int | None:
+        """The finished track whose object this one was a piece of, if any: one it touched in
+        every frame they were both seen and never lay apart from, whose object's centre on the
+        belt lies inside this one's box or this one's inside its box (two touching objects
+        each have their centre outside the other), in the same colour."""
+        best: tuple[int, int] | None = None
+        for other_id, frames in track.touched.items():
+            other = self._finished.get(other_id)
+            if other is None or other_id in track.apart:
+                continue
+            if math.dist(summary.chroma, other.chroma) > CHROMA_SAME:
+                continue
+            d = (summary.mark_cm - other.mark_cm, summary.across_cm - other.across_cm)
+            inside = self._inside(d, other.box) or self._inside((-d[0], -d[1]), box)
+            if inside and (best is None or frames > best[1]):
+                best = (other_id, frames)
+        return None if best is None else best[0]
+
+    def _inside(self, d_cm: tuple[float, float], box: tuple[float, float, float]) -> bool:
+        """Whether a point d_cm (along, across) from a box's centre lies inside that box."""
+        ux, uy = self.geom.axis
+        ppc = self.geom.px_per_cm
+        dx = (d_cm[0] * ux - d_cm[1] * uy) * ppc
+        dy = (d_cm[0] * uy + d_cm[1] * ux) * ppc
+        w, h, angle = box
+        corners = cv2.boxPoints(((0.0, 0.0), (w, h), angle)).reshape(-1, 1, 2)
+        return cv2.pointPolygonTest(corners, (float(dx), float(dy)), False) >= 0
 
     def _established(self, track: Track) -> bool:
         recent = track.obs[-self.SPLIT_MEMORY:]
@@ -367,7 +443,19 @@ class Tracker:
             self.intrusions += 1
             return
         self._emit(track, out.detections, final=True)
-        out.finished.append(self._summary(track))
+        summary = self._summary(track)
+        views = track.full_views() or track.obs
+        median = sorted(views, key=lambda o: o.blob.area)[len(views) // 2].blob
+        box = (median.w, median.h, median.angle)
+        same = self._piece_of(summary, track, box)
+        if same is not None:
+            summary = replace(summary, same_as=same)
+            self.pieces += 1
+        self._finished[track.id] = _Footprint(summary.mark_cm, summary.across_cm, box,
+                                              summary.chroma)
+        while len(self._finished) > self.FOOTPRINTS:
+            del self._finished[next(iter(self._finished))]
+        out.finished.append(summary)
 
     def _summary(self, track: Track) -> TrackSummary:
         views = track.full_views() or track.obs

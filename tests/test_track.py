@@ -203,3 +203,20 @@ def test_an_object_cut_in_halves_for_its_whole_pass_stays_the_splitter_s_call():
     # Cut from frame 3 to the end: the two halves' centres lie outside each other's box.
     _, finished, _, _ = run(_cut_for_a_while(range(3, 34)), speed=37.5)
     assert len(finished) == 2 and all(s.same_as is None for s in finished)
+
+
+def test_a_merge_or_a_split_is_no_speed_sample():
+    # A 40 px object at 15 px per frame (37.5 cm/s); in frames 10..12 its blob takes in a
+    # neighbour's 60 px behind it (the centre jumps back 30 px), then they part again.
+    frames = []
+    for f in range(24):
+        x = 100 + 15 * f
+        frames.append([box(x - 30, 240, 100, 40) if 10 <= f <= 12 else box(x, 240, 40, 40)])
+    belt = BeltMotion(37.5)
+    geom = BeltFrame("+x", PPC, 640, 480)
+    tr = Tracker("anterior", TrackConfig(), geom, belt)
+    samples = []
+    for f, blobs in enumerate(frames):
+        up = tr.update(f, f / 30, blobs)
+        samples += up.speed_samples
+    assert samples and all(s == pytest.approx(37.5, abs=0.5) for s in samples)

@@ -366,6 +366,11 @@ class Tracker:
                 return
             moved = self._true_edge(b, entering_b) - self._true_edge(a, entering_a)
         else:
+            if not a.area / self.AREA_FACTOR <= b.area <= a.area * self.AREA_FACTOR:
+                # Merged with a neighbour, or cut by the splitter, since the last frame: the
+                # centre moved by the change of blob, not by the belt (two touching objects
+                # merging and parting as they left the view made a stop of a running belt).
+                return
             moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
         samples.append(moved / (obs.t - prev.t))
 

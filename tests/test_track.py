@@ -220,3 +220,18 @@ def test_a_merge_or_a_split_is_no_speed_sample():
         up = tr.update(f, f / 30, blobs)
         samples += up.speed_samples
     assert samples and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
+
+
+def test_a_track_merged_into_a_neighbour_that_came_into_view_apart_is_no_piece_of_it():
+    # A 40 px object and, from the next frame, a 60 px one touching it from behind; from frame 8
+    # the detector sees one blob over both (not split), nearer the second: the first track ends
+    # inside the second's blob. The second came into view as a blob of its own: no piece.
+    frames = []
+    for f in range(34):
+        x = 100 + 15 * f
+        if f >= 8:
+            frames.append([box(x - 30, 240, 100, 40)])
+        else:
+            frames.append([box(x, 240, 40, 40)] + ([box(x - 50, 240, 60, 40)] if f else []))
+    _, finished, _, tr = run(frames, speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)

@@ -45,6 +45,9 @@ class Track:
     # and those ever seen with a gap between the boxes: pieces of one object never part.
     touched: dict[int, int] = field(default_factory=dict)
     apart: set[int] = field(default_factory=set)
+    # The track whose blob, in the frame before, held this one's first centre: it was born by a
+    # split of that blob, not as an object of its own coming into view.
+    born_in: int | None = None
 
     @property
     def last(self) -> Observation:
@@ -88,6 +91,7 @@ class _Footprint:
     across_cm: float
     box: tuple[float, float, float]  # w, h, angle of its median-area full view, in pixels
     chroma: tuple[float, float, float]
+    born_in: int | None
 
 
 @dataclass
@@ -171,11 +175,13 @@ class Tracker:
             if track.id in coasting and track.last.frame != frame:
                 track.obs.append(self._coasted(track, frame, t))
                 track.missed = 0
-        for j, blob in enumerate(blobs):
-            if j not in taken:
-                track = Track(next(self._ids), self.camera, [Observation(frame, t, blob, crops[j])])
-                self.active.append(track)
-                owner[j] = track
+        born = [j for j in range(len(blobs)) if j not in taken]
+        parents = [self._born_in(frame, t, blobs[j]) for j in born]
+        for j, parent in zip(born, parents, strict=True):
+            track = Track(next(self._ids), self.camera, [Observation(frame, t, blobs[j], crops[j])])
+            track.born_in = parent
+            self.active.append(track)
+            owner[j] = track
         self._contacts(frame)
         still = []
         for track in self.active:
@@ -196,6 +202,21 @@ class Tracker:
         return out
 
     # --- splits and merges over time -----------------------------------------------------------
+
+    def _born_in(self, frame: int, t: float, blob: Blob) -> int | None:
+        """The track whose box in its last frame before this one, moved by belt travel, holds
+        this new blob's centre."""
+        for track in self.active:
+            before = [o for o in track.obs[-2:] if o.frame != frame and not o.coasted]
+            if not before:
+                continue
+            b = before[-1].blob
+            dx, dy = self.geom.shift_px(self.belt.travel(before[-1].t, t))
+            box = cv2.boxPoints(((b.box_centre[0] + dx, b.box_centre[1] + dy), (b.w, b.h),
+                                 b.angle)).reshape(-1, 1, 2)
+            if cv2.pointPolygonTest(box, (blob.cx, blob.cy), False) >= 0:
+                return track.id
+        return None
 
     def _contacts(self, frame: int) -> None:
         """Which tracks seen in this frame touch, and which lie apart (boxes grown by 2 px)."""
@@ -219,15 +240,17 @@ class Tracker:
 
     def _piece_of(self, summary: TrackSummary, track: Track, box: tuple[float, float, float]
                   ) -> int | None:
-        """The finished track whose object this one was a piece of, if any: one it touched in
-        every frame they were both seen and never lay apart from, whose object's centre on the
-        belt lies inside this one's box or this one's inside its box (two touching objects
-        each have their centre outside the other), in the same colour."""
+        """The finished track whose object this one was a piece of, if any: one of the two was
+        born inside the other's blob (a split of it), they touched in every frame they were
+        both seen, and the object's centre on the belt lies inside the other's box (two
+        touching objects each have their centre outside the other), in the same colour."""
         best: tuple[int, int] | None = None
         for other_id, frames in track.touched.items():
             other = self._finished.get(other_id)
             if other is None or other_id in track.apart:
                 continue
+            if track.born_in != other_id and other.born_in != track.id:
+                continue  # each came into view as a blob of its own
             if math.dist(summary.chroma, other.chroma) > CHROMA_SAME:
                 continue
             d = (summary.mark_cm - other.mark_cm, summary.across_cm - other.across_cm)
@@ -457,7 +480,7 @@ class Tracker:
             summary = replace(summary, same_as=same)
             self.pieces += 1
         self._finished[track.id] = _Footprint(summary.mark_cm, summary.across_cm, box,
-                                              summary.chroma)
+                                              summary.chroma, track.born_in)
         while len(self._finished) > self.FOOTPRINTS:
             del self._finished[next(iter(self._finished))]
         out.finished.append(summary)

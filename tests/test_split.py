@@ -134,3 +134,16 @@ def test_single_elongated_and_curved_objects_are_never_split(case):
 
 def test_the_single_object_footage_is_all_there():
     assert len(SINGLES) >= 19 and {c.split("_")[0] for c in SINGLES} == {"banana", "cucumber"}
+
+
+def test_a_seed_at_the_crotch_of_two_objects_does_not_cut_one_of_them():
+    # A cucumber against a tomato (20-minute hard clip): the distance transform peaks where they
+    # meet, and that seed's core is half tomato. Judged by its core, the rim test cut the
+    # cucumber in two; it is one cucumber and one tomato.
+    name = Path(__file__).parent / "data" / "crotch" / "cucumber_tomato.2"
+    mask = (cv2.imread(f"{name}.mask.png", cv2.IMREAD_GRAYSCALE) > 0).astype(np.uint8)
+    lab = cv2.cvtColor(cv2.imread(f"{name}.bgr.png"), cv2.COLOR_BGR2LAB)
+    parts = split_blob(mask, MIN_RADIUS, lab)
+    assert len(parts) == 2
+    small, big = sorted(int(p.sum()) for p in parts)
+    assert small > 0.3 * mask.sum()  # the whole cucumber, not its tip

@@ -51,12 +51,6 @@ TIP_CORE = 1.25
 # core disc can reach over its rim into a neighbour and take in some of its colour (measured up
 # to 26 on touching footage; a crotch seed between a cucumber and a tomato, 67).
 STRADDLE = 2 * HUE_SPLIT
-# A cut between two concavities of the outline (a curved banana's outline has them too, where a
-# neighbour was pressed against it) parts two objects only if one piece is at most this share
-# of the other's thickness (inscribed radius), or their hues differ. Measured: across one
-# banana the halves were 0.89 and a tip 0.54 of the body; the test's cucumber along a tomato
-# is 0.35.
-THIN_SHARE = 0.5
 
 
 def split_blob(
@@ -74,15 +68,14 @@ def split_blob(
         return [mask]
     seeds = _seeds(dist, dmax, min_radius_px)
     if len(seeds) < 2:
-        return _split_at_defects(mask, min_radius_px, lab)
+        return _split_at_defects(mask, min_radius_px)
     labels = _assign(mask, dist, seeds)
     groups = _merge_weak_cuts(labels, seeds, notch_ratio, lab, TIP_CORE * min_radius_px)
     if len(groups) < 2:
-        return _split_at_defects(mask, min_radius_px, lab)
+        return _split_at_defects(mask, min_radius_px)
     pieces = []
     for g in groups:  # a piece may still be a thin object along a round one
-        piece = np.isin(labels, list(g)).astype(np.uint8)
-        pieces += _split_at_defects(piece, min_radius_px, lab)
+        pieces += _split_at_defects(np.isin(labels, list(g)).astype(np.uint8), min_radius_px)
     return pieces
 
 
@@ -261,9 +254,7 @@ def _cut_ends(labels: np.ndarray) -> dict[tuple[int, int], tuple[np.ndarray, np.
     return ends
 
 
-def _split_at_defects(
-    mask: np.ndarray, min_radius_px: float, lab: np.ndarray | None = None, depth: int = 0
-) -> list[np.ndarray]:
+def _split_at_defects(mask: np.ndarray, min_radius_px: float, depth: int = 0) -> list[np.ndarray]:
     """The classic cut between two deep concavities of the outline, for a thin object lying
     along a round one, where the distance transform gives the thin one no core of its own. Kept
     only if both pieces come out clearly more convex than the blob they were cut from."""
@@ -300,30 +291,14 @@ def _split_at_defects(
                 continue
             if min(_solidity(p) for p in pieces) < max(0.85, _solidity(mask) + 0.08):
                 continue
-            if not _unlike(pieces, lab):
-                continue
             if best is None or length < best[0]:
                 best = (length, pieces)
     if best is None:
         return [mask]
     out: list[np.ndarray] = []
     for p in best[1]:
-        out += _split_at_defects(p, min_radius_px, lab, depth + 1)
+        out += _split_at_defects(p, min_radius_px, depth + 1)
     return out
-
-
-def _unlike(pieces: list[np.ndarray], lab: np.ndarray | None) -> bool:
-    """Whether the two pieces of a cut between concavities are two objects: one much thinner
-    than the other (the thin object lying along a round one has no core of its own in the
-    distance transform, which is why it gets here), or plainly another hue. The two halves of
-    a curved banana cut across, or its tip, are about as thick as each other and one yellow."""
-    thin, thick = sorted(float(cv2.distanceTransform(p, cv2.DIST_L2, 5).max()) for p in pieces)
-    if thin <= THIN_SHARE * thick:
-        return True
-    if lab is None:
-        return False
-    a, b = (np.median(lab[p > 0][:, 1:].astype(np.float32), axis=0) for p in pieces)
-    return float(np.linalg.norm(a - b)) >= HUE_SPLIT
 
 
 def _cut(mask: np.ndarray, a: np.ndarray, b: np.ndarray) -> list[np.ndarray] | None:
@@ -332,13 +307,6 @@ def _cut(mask: np.ndarray, a: np.ndarray, b: np.ndarray) -> list[np.ndarray] | N
     n, labels = cv2.connectedComponents(cut, connectivity=4)
     if n != 3:
         return None
-    # The cut line's own pixels go back to the piece beside them: every pixel of the blob
-    # belongs to an object (the line is 2 px wide, so two 3x3 growths reach across it).
-    kernel = np.ones((3, 3), np.uint8)
-    for _ in range(2):
-        for k in (1, 2):
-            grown = cv2.dilate((labels == k).astype(np.uint8), kernel) > 0
-            labels[grown & (mask > 0) & (labels == 0)] = k
     return [(labels == k).astype(np.uint8) for k in (1, 2)]
 
 

@@ -204,3 +204,72 @@ def test_a_lone_seam_clipped_by_both_belt_edges_keeps_the_odometer_on_the_belt()
             frames.append([b])
         _, _, belt, _ = run(frames, speed=37.5)
         assert abs(belt.odometer(29 / 30) - 37.5 * 29 / 30) < 0.5, seed
+
+
+def _cut_for_a_while(cut_frames):
+    # A 64 x 30 px object at 15 px per frame, whole except in cut_frames, where the splitter
+    # cuts off its left 24 px (the track keeps the bigger piece, a new one takes the smaller).
+    frames = []
+    for f in range(34):
+        x = 60 + 15 * f
+        if f in cut_frames:
+            frames.append([box(x + 12, 240, 40, 30), box(x - 20, 240, 24, 30)])
+        else:
+            frames.append([box(x, 240, 64, 30)])
+    return frames
+
+
+def test_a_young_track_cut_for_a_few_frames_is_one_object_with_its_piece():
+    # Whole for 5 frames (too young to overrule the splitter then), cut for 6, whole again:
+    # the piece became a track of its own, but it was this object.
+    _, finished, _, tr = run(_cut_for_a_while(range(5, 11)), speed=37.5)
+    assert len(finished) == 2
+    piece, whole = sorted(finished, key=lambda s: s.hits)
+    assert piece.same_as is None and whole.same_as == piece.id
+    assert tr.pieces == 1
+
+
+def test_two_touching_objects_that_never_part_are_not_pieces_of_one():
+    # Two 40 px objects side by side along the belt, touching for their whole pass.
+    frames = [[box(100 + 15 * f, 240, 40, 40), box(60 + 15 * f, 240, 40, 40)] for f in range(34)]
+    _, finished, _, tr = run(frames, speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)
+    assert tr.pieces == 0
+
+
+def test_an_object_cut_in_halves_for_its_whole_pass_stays_the_splitter_s_call():
+    # Cut from frame 3 to the end: the two halves' centres lie outside each other's box.
+    _, finished, _, _ = run(_cut_for_a_while(range(3, 34)), speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)
+
+
+def test_a_merge_or_a_split_is_no_speed_sample():
+    # A 40 px object at 15 px per frame (37.5 cm/s); in frames 10..12 its blob takes in a
+    # neighbour's 60 px behind it (the centre jumps back 30 px), then they part again.
+    frames = []
+    for f in range(24):
+        x = 100 + 15 * f
+        frames.append([box(x - 30, 240, 100, 40) if 10 <= f <= 12 else box(x, 240, 40, 40)])
+    belt = BeltMotion(37.5)
+    geom = BeltFrame("+x", PPC, 640, 480)
+    tr = Tracker("anterior", TrackConfig(), geom, belt)
+    samples = []
+    for f, blobs in enumerate(frames):
+        up = tr.update(f, f / 30, blobs)
+        samples += up.speed_samples
+    assert samples and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
+
+
+def test_a_track_merged_into_a_neighbour_that_came_into_view_apart_is_no_piece_of_it():
+    # A 40 px object and, from the next frame, a 60 px one touching it from behind; from frame 8
+    # the detector sees one blob over both (not split), nearer the second: the first track ends
+    # inside the second's blob. The second came into view as a blob of its own: no piece.
+    frames = []
+    for f in range(34):
+        x = 100 + 15 * f
+        if f >= 8:
+            frames.append([box(x - 30, 240, 100, 40)])
+        else:
+            frames.append([box(x, 240, 40, 40)] + ([box(x - 50, 240, 60, 40)] if f else []))
+    _, finished, _, tr = run(frames, speed=37.5)
+    assert len(finished) == 2 and all(s.same_as is None for s in finished)

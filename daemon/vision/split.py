@@ -46,6 +46,11 @@ NOTCH_FLOOR_PX = 2.5  # the jaggies of a low-resolution outline reach one or two
 # single bananas on foreign footage were 1.03 x the floor; the thinnest object split by hue or
 # rims in our touching footage, 1.5 x.)
 TIP_CORE = 1.25
+# A seed whose core differs from its own piece's colour by this much lies where two objects meet
+# (at their crotch the union is thick), not inside one. Twice the hue split: a real object's
+# core disc can reach over its rim into a neighbour and take in some of its colour (measured up
+# to 26 on touching footage; a crotch seed between a cucumber and a tomato, 67).
+STRADDLE = 2 * HUE_SPLIT
 
 
 def split_blob(
@@ -170,6 +175,7 @@ def _merge_weak_cuts(
     radii = [r for _, r in seeds]
     # Colour is looked at only once a cut fails the notch test: it costs more than the shape.
     hues = piece_hues = lightness = None
+    straddles: np.ndarray | None = None
     n = len(radii)
     parent = list(range(n + 1))
 
@@ -192,6 +198,13 @@ def _merge_weak_cuts(
             hues = _core_hues(labels > 0, seeds, lab)
             piece_hues = _piece_hues(labels, lab, n)
             lightness = cv2.GaussianBlur(lab[:, :, 0], (3, 3), 0).astype(np.float32)
+            straddles = np.linalg.norm(hues - piece_hues, axis=1) >= STRADDLE
+        if straddles is not None and (straddles[a - 1] or straddles[b - 1]):
+            # A seed whose core is not the colour of its own piece lies where two objects
+            # meet (the union is thick at their crotch), not in an object: its core and its
+            # line to another core say nothing of where one object ends. Only notches cut it.
+            parent[find(a)] = find(b)
+            continue
         if (
             hues is not None
             and piece_hues is not None

@@ -10,8 +10,10 @@ with, so each defective object's look is planned again exactly, and its sprite i
 with its defect and with the same defect turned to the hidden side. The difference is what the
 defect changes in the camera's image, before sensor noise. The crop frames the object's long side
 across the square (daemon/vision/crops.py), so the difference is scaled the same way to each
-`--size` (area-averaged, as the learner's resize does). A defect counts as visible at a size if
-at least `--pixels` pixels there change by at least `--levels` grey levels of luminance (the
+`--size`, area-averaged. The pipeline's crop is a bilinear warp straight to the net's size, which
+samples rather than averages: a defect of a pixel or two there shows at full contrast or not at
+all, so these shares estimate what a crop can show, not one crop. A defect counts as visible at a
+size if at least `--pixels` pixels there change by at least `--levels` grey levels of luminance (the
 default 10 is five times the default camera's sensor noise). A defect on the hidden side changes
 nothing. Prints the share of visible defects among all of them, and among those entering from
 `--after-minute` (the objects a score counts), by style and by kind."""
@@ -62,7 +64,11 @@ def main() -> int:
     ap.add_argument("--size", type=int, action="append", help="crop side, px (48 and 96)")
     a = ap.parse_args()
     sizes = a.size or [48, 96]
-    truth = json.loads((a.clip / "truth.json").read_text())
+    try:
+        truth = json.loads((a.clip / "truth.json").read_text())
+    except (OSError, ValueError) as e:
+        print(f"{a.clip / 'truth.json'}: cannot read the clip's truth: {e}", file=sys.stderr)
+        return 66
     if not truth["options"].get("subtle"):
         print(f"{a.clip}: not a --subtle clip", file=sys.stderr)
         return 65

@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     if not pooled:
         p.error("nothing to show: give --clip and --variant, or --rows")
     print(f"{'variant':<48} {'judged':>6} {'acc':>7} {'recall':>7} {'prec':>7} {'ECE':>6} "
-          f"{'ms/step':>8} {'CPU/s':>6} {'ms/obj':>7}")
+          f"{'floor':>6} {'ms/step':>8} {'CPU/s':>6} {'ms/obj':>7}")
     for r in pooled:
         print(f"{r['variant']:<48} {r['judged']:>6} {100 * r['accuracy']:>6.2f}% "
               f"{100 * r['recall']:>6.1f}% {100 * r['precision']:>6.1f}% {r['ece']:>6.3f} "

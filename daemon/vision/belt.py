@@ -71,10 +71,12 @@ class BeltMotion:
     `fit_s`, at least three ticks) at the last measured tick. They extrapolate the odometer
     beyond it, the acceleration no further ahead than the time it was measured over: within a
     ramp of the belt drive the fit is exact, so a prediction a tenth of a second ahead (the
-    jets) does not lag the ramp. Where the belt ran steady for `steady_s` (a second, about the
-    shortest ramp of a belt drive), the speed is a straight line over that longer window
-    instead (`_steady`). With nothing to measure, the extrapolation goes on (and
-    `measured_t` says since when)."""
+    jets) does not lag the ramp. Where the belt ran steady for `steady_s` (a second, three
+    times the short fit's window, so three times its ticks average the speed), the speed is a
+    straight line over that longer window instead; steady means a parabola over the window
+    shows no acceleration out of its noise (`_steady`), not that the window is shorter than a
+    ramp (a drive's ramps take 0.4-3 s in our simulator, docs/clock.md). With nothing to
+    measure, the extrapolation goes on (and `measured_t` says since when)."""
 
     REL_TOL = 0.25  # a belt's speed does not change by a quarter within one frame, except by
     # stopping or starting, which every object shows alike (or the next frame confirms)

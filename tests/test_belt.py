@@ -248,3 +248,22 @@ def test_the_last_sample_before_an_empty_view_does_not_set_the_speed():
     now = (len(_LEAVING) - 1) / 15
     assert belt.speed_cm_s == pytest.approx(50.0, abs=0.5)
     assert belt.odometer(now + 0.7) - belt.odometer(now) == pytest.approx(35.0, abs=0.35)
+
+
+def test_the_steady_line_gives_way_at_the_onset_of_a_stop():
+    # 50 cm/s for 4 s, then stopping at 60 cm/s^2; three objects, 1 cm/s of noise a sample. A
+    # parabola over the steady second bends out of its noise only from the third tick of the
+    # stop on: until then the line lagged. Travel predicted 0.2 s ahead, mean error over 8
+    # seeds at the stop's second tick: 1.83 cm by the line, 0.91 by the short fit alone.
+    errs = []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        belt = BeltMotion(50.0)
+        onset = 60
+        for k in range(onset + 3):
+            v = 50.0 - 60.0 * max(k - onset - 0.5, 0.0) / 15  # mean speed over the frame
+            belt.advance(k / 15, list(v + rng.normal(0.0, 1.0, 3)) if k else [])
+        t = (onset + 2) / 15
+        true = 50.0 * 0.2 - 60.0 * ((2 / 15 + 0.2) ** 2 - (2 / 15) ** 2) / 2
+        errs.append(abs(belt.travel(t, t + 0.2) - true))
+    assert float(np.mean(errs)) < 1.2, np.mean(errs)

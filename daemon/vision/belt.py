@@ -319,7 +319,19 @@ class BeltMotion:
         if abs(2.0 * float(coef[0])) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
             return None
         line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
-        return float(line[0])
+        speed = float(line[0])
+        # A stop's onset is in the last tick's velocity at once, but it bends a parabola over
+        # the second out of its noise only from the third tick on: until then the line lagged
+        # the stop (a 0.2 s prediction 1.9 cm off at -60 cm/s^2, against 1.6 by the short fit).
+        # So the line gives way where the last tick lies out of the scatter of the window's
+        # ticks about it (twice their standard deviation, as for the acceleration), and
+        # several samples saw it: one object's sample can be its blob's edge, not the belt.
+        v = [x for x in self._v[-n:] if x is not None]
+        if len(v) > 2 * self.MIN_FIT and len(self._open) >= 2 and self._v[-1] is not None:
+            sd = statistics.stdev(x - speed for x in v)
+            if abs(self._v[-1] - speed) > 2.0 * sd:
+                return None
+        return speed
 
     # --- reading -----------------------------------------------------------------------------
 

@@ -71,10 +71,12 @@ class BeltMotion:
     `fit_s`, at least three ticks) at the last measured tick. They extrapolate the odometer
     beyond it, the acceleration no further ahead than the time it was measured over: within a
     ramp of the belt drive the fit is exact, so a prediction a tenth of a second ahead (the
-    jets) does not lag the ramp. Where the belt ran steady for `steady_s` (a second, about the
-    shortest ramp of a belt drive), the speed is a straight line over that longer window
-    instead (`_steady`). With nothing to measure, the extrapolation goes on (and
-    `measured_t` says since when)."""
+    jets) does not lag the ramp. Where the belt ran steady for `steady_s` (a second, three
+    times the short fit's window, so three times its ticks average the speed), the speed is a
+    straight line over that longer window instead; steady means a parabola over the window
+    shows no acceleration out of its noise (`_steady`), not that the window is shorter than a
+    ramp (a drive's ramps take 0.4-3 s in our simulator, docs/clock.md). With nothing to
+    measure, the extrapolation goes on (and `measured_t` says since when)."""
 
     REL_TOL = 0.25  # a belt's speed does not change by a quarter within one frame, except by
     # stopping or starting, which every object shows alike (or the next frame confirms)
@@ -317,7 +319,19 @@ class BeltMotion:
         if abs(2.0 * float(coef[0])) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
             return None
         line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
-        return float(line[0])
+        speed = float(line[0])
+        # A stop's onset is in the last tick's velocity at once, but it bends a parabola over
+        # the second out of its noise only from the third tick on: until then the line lagged
+        # the stop (a 0.2 s prediction 1.9 cm off at -60 cm/s^2, against 1.6 by the short fit).
+        # So the line gives way where the last tick lies out of the scatter of the window's
+        # ticks about it (twice their standard deviation, as for the acceleration), and
+        # several samples saw it: one object's sample can be its blob's edge, not the belt.
+        v = [x for x in self._v[-n:] if x is not None]
+        if len(v) > 2 * self.MIN_FIT and len(self._open) >= 2 and self._v[-1] is not None:
+            sd = statistics.stdev(x - speed for x in v)
+            if abs(self._v[-1] - speed) > 2.0 * sd:
+                return None
+        return speed
 
     # --- reading -----------------------------------------------------------------------------
 

@@ -126,17 +126,22 @@ class LearnConfig:
     # else; docs/learning.md, "The colour input" and "Fourth pass").
     input_colour: str = "rgb+detail"
     batch: int = 32
-    lr: float = 1e-4  # RMSProp eta
+    # RMSProp eta: ten times the paper's 1e-4. The paper's net sees each crop in 20 steps of its
+    # iota buffer; here each labelled crop is drawn 13-36 times in all, from a memory of 8000,
+    # and a subtle defect is learnt no sooner than that allows (docs/learning.md, "Fifth pass").
+    lr: float = 1e-3
     beta: float = 0.9  # RMSProp decay
     eps: float = 1e-10
     l2: float = 1e-4  # L2 regularisation, as weight decay
     buffer_frames: int = 100  # iota: crops labelled within the last this many anterior frames
     step_every_frames: int = 5  # xi: one RMSProp step per this many anterior frames
     # Imbalance and forgetting: the paper's buffer holds 3-4 objects, so the rare class is
-    # absent from most steps. Part of each batch comes from a memory of each class's most
-    # recent crops, drawn half and half. 0 turns the memory off (the paper's exact scheme).
-    memory_per_class: int = 2000
-    recent_fraction: float = 0.5  # share of a batch from the iota buffer when memory is on
+    # absent from most steps. Each batch comes from a memory of each class's most recent
+    # crops (500 objects of 8 crops), drawn half and half; 0 turns the memory off (the paper's
+    # exact scheme). With none of the batch from the iota buffer, a run of sound objects
+    # cannot crowd the rare class out of a step.
+    memory_per_class: int = 4000
+    recent_fraction: float = 0.0  # share of a batch from the iota buffer when memory is on
     augment: bool = True  # random flips: produce has no up or left
     # Noisy labels: the target is (1 - s) on the label and s/2 on each class, so one mislabelled
     # object pulls less hard (0: plain cross-entropy).

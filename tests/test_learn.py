@@ -75,6 +75,28 @@ def test_paper_buffer_alone_follows_the_label_mix() -> None:
     assert np.all(images[labels == 1] == 255) and np.all(images[labels == 0] == 0)
 
 
+def test_the_default_memory_keeps_a_rare_class_in_every_batch() -> None:
+    """At the defaults a batch is half each class whatever the belt brought lately: one defect
+    among hundreds of sound objects, with the iota buffer full of sound ones, still fills half of
+    every batch, and the sound memory holds its newest crops only."""
+    cfg = LearnConfig()
+    mem = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
+    mem.add(0, True, np.full((8, SIZE, SIZE, 3), 255, np.uint8))
+    n_kept = cfg.memory_per_class // 8 + 50  # more sound crops than the memory holds
+    for i in range(n_kept):
+        mem.add(20 + 2 * i, False, np.full((8, SIZE, SIZE, 3), i % 250, np.uint8))
+    assert len(mem.recent) == cfg.buffer_frames // 2  # the buffer is all sound objects now
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        images, labels = mem.batch(cfg.batch, rng)
+        assert len(labels) == cfg.batch and 2 * int(labels.sum()) == cfg.batch
+        assert np.all(images[labels == 1] == 255)
+    kept, removed = mem.class_arrays()
+    assert removed is not None and len(removed) == 8
+    assert kept is not None and len(kept) == cfg.memory_per_class
+    assert kept[0, 0, 0, 0] == (n_kept - cfg.memory_per_class // 8) % 250  # the oldest went
+
+
 def test_learner_converges_on_a_small_synthetic_set(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     trainer = Trainer(small_cfg(lr=1e-3, buffer_frames=50), tmp_path)

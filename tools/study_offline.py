@@ -4,11 +4,13 @@ offline on a recording's labelled crops for as many steps as asked: is it the sc
 epochs or the net that limits a task?
 
     .venv/bin/python tools/study_offline.py --clip DIR --labels rec.npz --events ev.jsonl \\
-        [--set KEY=VALUE ...] [--steps 1000,3000,12000] [--transpose] [--train-share 0.67]
+        [--set KEY=VALUE ...] [--steps 1000,3000,12000] [--transpose] [--train-share 0.67] \\
+        [--train-start 0]
 
 Balanced batches of `batch` crops, each flipped left-right and up-down at random (and, with
 --transpose, transposed too: the eight symmetries of the square), RMSProp at the settings' lr,
-on every crop of the first --train-share of the labelled tracks, in time order. At each step
+on every crop of the first --train-share of the labelled tracks in time order (less the first
+--train-start of them: the same held-out tracks with less data). At each step
 count it judges the rest per track (mean p over its crops, with the prior shift to the training
 share) against the task (truth.json), and the last 300 training tracks against their labels:
 what the net fits against what it generalises. tools/learn_ceiling.py matches tracks to truth."""
@@ -45,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", default="1000,3000,12000")
     p.add_argument("--transpose", action="store_true")
     p.add_argument("--train-share", type=float, default=0.67)
+    p.add_argument("--train-start", type=float, default=0.0)
     a = p.parse_args(argv)
     truth = json.loads((a.clip / "truth.json").read_text())
     rec = load_recording(a.labels)
@@ -57,9 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     net = build_net(cfg)
     crops = [prepare(list(rec.crops_of(r)), cfg.input_size) for r, _, _ in labels]
     n_train = int(len(labels) * a.train_share)
-    x = torch.from_numpy(to_nchw(np.concatenate(crops[:n_train])))
+    first = int(len(labels) * a.train_start)
+    x = torch.from_numpy(to_nchw(np.concatenate(crops[first:n_train])))
     y = torch.tensor(np.concatenate([np.full(len(c), int(lab)) for (_, lab, _), c in
-                                     zip(labels[:n_train], crops[:n_train], strict=True)]))
+                                     zip(labels[first:n_train], crops[first:n_train],
+                                         strict=True)]))
     pos, neg = torch.nonzero(y == 1).flatten(), torch.nonzero(y == 0).flatten()
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps,
                               weight_decay=cfg.l2)
@@ -89,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     done = 0
     cpu = 0.0
     print(f"{describe(cfg, rec.meta['learn'])}{' transpose' if a.transpose else ''}: train "
-          f"{n_train} tracks ({len(y)} crops), test {len(labels) - n_train}")
+          f"{n_train - first} tracks ({len(y)} crops), test {len(labels) - n_train}")
     for target in (int(s) for s in a.steps.split(",")):
         t0 = time.thread_time()
         while done < target:

@@ -203,6 +203,27 @@ def test_resume_continues_exactly_where_it_stopped(tmp_path: Path) -> None:
         assert torch.equal(a, b)  # the served average resumes too
 
 
+def test_a_resumed_learner_steps_at_the_configs_rate_not_the_checkpoints(
+        tmp_path: Path) -> None:
+    """A checkpoint written under lr 1e-4 resumed under 1e-3 steps as 1e-3 does: the optimiser
+    state carries over, its settings do not."""
+    old = trained(tmp_path / "a", steps=10)  # small_cfg(): the default lr
+    old.save_checkpoint()
+    slow = replace(small_cfg(), lr=1e-4)
+    assert small_cfg().lr != slow.lr
+    resumed = Trainer(slow, tmp_path / "a")
+    assert resumed.load_checkpoint()
+    assert [g["lr"] for g in resumed.optimiser.param_groups] == [slow.lr]
+    assert resumed.optimiser.state_dict()["state"].keys() == old.optimiser.state_dict()[
+        "state"].keys()
+    w0 = [p.detach().clone() for p in resumed.net.parameters()]
+    resumed.step(6)
+    moved = max(float((p.detach() - q).abs().max()) for p, q in zip(resumed.net.parameters(), w0,
+                                                           strict=True))
+    # RMSProp moves a weight by about lr per step: 1e-4 here, not the checkpoint's 1e-3
+    assert moved < 5 * slow.lr
+
+
 def test_served_weights_average_out_a_burst_of_wrong_labels(tmp_path: Path) -> None:
     rng = np.random.default_rng(5)
     trainer = Trainer(small_cfg(lr=1e-3, average_decay=0.99), tmp_path)

@@ -331,6 +331,12 @@ class Trainer:
             if self.average is not None:
                 self.average.load_state_dict(ck["average"] or ck["net"])
             self.optimiser.load_state_dict(ck["optimiser"])
+            # load_state_dict also brings back the step size and decays the checkpoint was
+            # trained with: the config's win, or a changed lr (or a new default) would never
+            # take effect on an appliance that resumes. The running averages stay.
+            for group in self.optimiser.param_groups:
+                group.update(lr=self.cfg.lr, alpha=self.cfg.beta, eps=self.cfg.eps,
+                             weight_decay=self.cfg.l2)
             self.step_count = int(ck["step"])
             # Models exported after this checkpoint keep their numbers: versions only go up.
             current = self.store.current()

@@ -75,6 +75,28 @@ def test_paper_buffer_alone_follows_the_label_mix() -> None:
     assert np.all(images[labels == 1] == 255) and np.all(images[labels == 0] == 0)
 
 
+def test_the_default_memory_keeps_a_rare_class_in_every_batch() -> None:
+    """At the defaults a batch is half each class whatever the belt brought lately: one defect
+    among hundreds of sound objects, with the iota buffer full of sound ones, still fills half of
+    every batch, and the sound memory holds its newest crops only."""
+    cfg = LearnConfig()
+    mem = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
+    mem.add(0, True, np.full((8, SIZE, SIZE, 3), 255, np.uint8))
+    n_kept = cfg.memory_per_class // 8 + 50  # more sound crops than the memory holds
+    for i in range(n_kept):
+        mem.add(20 + 2 * i, False, np.full((8, SIZE, SIZE, 3), i % 250, np.uint8))
+    assert len(mem.recent) == cfg.buffer_frames // 2  # the buffer is all sound objects now
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        images, labels = mem.batch(cfg.batch, rng)
+        assert len(labels) == cfg.batch and 2 * int(labels.sum()) == cfg.batch
+        assert np.all(images[labels == 1] == 255)
+    kept, removed = mem.class_arrays()
+    assert removed is not None and len(removed) == 8
+    assert kept is not None and len(kept) == cfg.memory_per_class
+    assert kept[0, 0, 0, 0] == (n_kept - cfg.memory_per_class // 8) % 250  # the oldest went
+
+
 def test_learner_converges_on_a_small_synthetic_set(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     trainer = Trainer(small_cfg(lr=1e-3, buffer_frames=50), tmp_path)
@@ -179,6 +201,27 @@ def test_resume_continues_exactly_where_it_stopped(tmp_path: Path) -> None:
     for a, b in zip(straight.exportable().state_dict().values(),
                     second.exportable().state_dict().values(), strict=True):
         assert torch.equal(a, b)  # the served average resumes too
+
+
+def test_a_resumed_learner_steps_at_the_configs_rate_not_the_checkpoints(
+        tmp_path: Path) -> None:
+    """A checkpoint written under lr 1e-4 resumed under 1e-3 steps as 1e-3 does: the optimiser
+    state carries over, its settings do not."""
+    old = trained(tmp_path / "a", steps=10)  # small_cfg(): the default lr
+    old.save_checkpoint()
+    slow = replace(small_cfg(), lr=1e-4)
+    assert small_cfg().lr != slow.lr
+    resumed = Trainer(slow, tmp_path / "a")
+    assert resumed.load_checkpoint()
+    assert [g["lr"] for g in resumed.optimiser.param_groups] == [slow.lr]
+    assert resumed.optimiser.state_dict()["state"].keys() == old.optimiser.state_dict()[
+        "state"].keys()
+    w0 = [p.detach().clone() for p in resumed.net.parameters()]
+    resumed.step(6)
+    moved = max(float((p.detach() - q).abs().max()) for p, q in zip(resumed.net.parameters(), w0,
+                                                           strict=True))
+    # RMSProp moves a weight by about lr per step: 1e-4 here, not the checkpoint's 1e-3
+    assert moved < 5 * slow.lr
 
 
 def test_served_weights_average_out_a_burst_of_wrong_labels(tmp_path: Path) -> None:

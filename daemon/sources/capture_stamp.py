@@ -83,18 +83,14 @@ class CaptureStamper:
                                                                           delay)
             self._last_driver = t
         else:
+            # After the last stamp given: the least delay only falls, and grabs come later.
             t = grab_s - (self.least_delay or 0.0)
-            if self._last is not None and t <= self._last:
-                t = grab_s  # not reached (see the class's note); the grab time always is later
+        self._say(DRIVER if why is None else GRAB, grab_s, t, why)
         if self._last is not None and t <= self._last:
             # Only at the switch onto the driver's clock after grab-time stamps (class note).
-            stamp = Stamp(None, why)
-            self._say(DRIVER, grab_s, t, why)
-            return stamp
-        stamp = Stamp(t, why)
-        self._say(DRIVER if why is None else GRAB, grab_s, t, why)
+            return Stamp(None, why)
         self._last = t
-        return stamp
+        return Stamp(t, why)
 
     def _refusal(self, grab_s: float, driver_ms: float) -> str | None:
         if not math.isfinite(driver_ms) or driver_ms <= 0:

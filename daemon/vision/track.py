@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from daemon.config import TrackConfig
+from daemon.config import ObserveConfig, TrackConfig
 from daemon.events import DetectionEvent
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.detect import Blob
@@ -106,7 +106,7 @@ class TrackUpdate:
 
 # Chromaticity distance within which two pieces are one object's colour: the observer's default
 # colour tolerance for one object seen by two cameras, far looser than one camera's two pieces.
-CHROMA_SAME = 0.1
+CHROMA_SAME = ObserveConfig.chroma_tolerance
 
 
 class Tracker:

@@ -32,6 +32,10 @@ class CameraConfig:
     roi: tuple[Point, ...] | None = None
     # A recording's capture stamps, one per frame (daemon.sources.stamps); None: index / fps.
     timestamps: str | None = None
+    # A live camera's stamps are this much later than the middle of the frame's exposure
+    # (measured with `vegbot latency`, docs/clock.md); subtracted from each of them. Files
+    # ignore it: their stamps are what they are.
+    latency_ms: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -352,6 +356,11 @@ def _belt(t: Table) -> BeltConfig:
     return cfg
 
 
+# A USB camera's stamp lies within a few frame periods of its exposure (docs/clock.md); an offset
+# beyond this is a mistake (seconds for ms), not a camera.
+MAX_LATENCY_MS = 200.0
+
+
 def _cameras(t: Table) -> CamerasConfig:
     cfg = CamerasConfig(
         fps=t.getfloat("fps", 30.0, above=0.0, maxval=240.0),
@@ -372,8 +381,10 @@ def _camera(t: Table, name: str) -> CameraConfig:
     stamps = t.raw("timestamps", None)
     if stamps is not None and (not isinstance(stamps, str) or not stamps):
         raise ConfigError(f"{t.key('timestamps')}: {stamps!r} is not a file name")
+    latency_ms = t.getfloat("latency_ms", 0.0, minval=-MAX_LATENCY_MS, maxval=MAX_LATENCY_MS)
     t.check_unused()
-    return CameraConfig(name=name, source=source, roi=roi, timestamps=stamps)
+    return CameraConfig(name=name, source=source, roi=roi, timestamps=stamps,
+                        latency_ms=latency_ms)
 
 
 def parse_roi(value: Any, key: str) -> tuple[Point, ...] | None:

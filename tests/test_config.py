@@ -39,6 +39,13 @@ def test_scene_contract_loads_with_paper_defaults(tmp_path):
     # Files resolve beside the config, devices stay as they are.
     assert cfg.resolve_source("anterior.mp4") == str(tmp_path / "anterior.mp4")
     assert cfg.resolve_source("/dev/video2") == "/dev/video2"
+    assert cfg.cameras.anterior.latency_ms == 0.0  # stamps as the driver gives them
+
+
+def test_a_cameras_latency_is_read(tmp_path):
+    text = SCENE.replace('source = "/dev/video2"', 'source = "/dev/video2"\nlatency_ms = -12.5')
+    cfg = load_config(write(tmp_path, text))
+    assert cfg.cameras.posterior.latency_ms == -12.5 and cfg.cameras.anterior.latency_ms == 0.0
 
 
 @pytest.mark.parametrize(
@@ -66,6 +73,10 @@ def test_scene_contract_loads_with_paper_defaults(tmp_path):
         (("[belt]", "[track]\nmin_hits = true\n[belt]"),
          "track.min_hits: true (a boolean) is not an integer 1..300"),
         (("[belt]", "[observe]\ntolerence = 1\n[belt]"), "observe.tolerence: unknown key"),
+        (('source = "anterior.mp4"', 'source = "anterior.mp4"\nlatency_ms = 400'),
+         "cameras.anterior.latency_ms: 400 is out of range -200..200"),
+        (('source = "anterior.mp4"', 'source = "anterior.mp4"\nlatency_ms = "40 ms"'),
+         'cameras.anterior.latency_ms: "40 ms" (a string) is not a number'),
     ],
 )
 def test_bad_config_is_one_line_naming_the_key(tmp_path, edit, message):

@@ -89,6 +89,33 @@ def test_good_driver_stamps_are_the_frames_times():
     assert src.stats.stamp_refused == 0
 
 
+def test_a_cameras_measured_latency_is_taken_off_every_stamp():
+    # [cameras.X] latency_ms: the driver's stamp is that much after the exposure's middle. Every
+    # frame moves back by it alike, whichever stamp it came with (the third has none from the
+    # driver, so its grab time less the least delay), so the periods are kept.
+    g = grabs(4)
+    frames = [(t, (t - LATENCY) * 1000) for t in g]
+    frames[2] = (g[2], 0.0)
+    cap = FakeCapture(frames)
+    src = V4L2Source("/dev/video0", 30.0, capture=cap, clock=cap.clock, latency_s=0.025)
+    got = [T0 + f.t for f in islice(src, 4)]
+    assert got == pytest.approx([t - LATENCY - 0.025 for t in g], abs=1e-9)
+    assert "taken back 25 ms" in src.describe()
+
+
+def test_the_daemon_opens_each_camera_with_its_configured_latency(monkeypatch):
+    import daemon.runtime.live as live
+
+    def fake_v4l2(device: str, fps: float, **kw: float) -> V4L2Source:
+        cap = FakeCapture([(t, (t - LATENCY) * 1000) for t in grabs(2)])
+        return V4L2Source(device, fps, capture=cap, clock=cap.clock, **kw)
+
+    monkeypatch.setattr(live, "V4L2Source", fake_v4l2)
+    cam = live.open_live_source("/dev/video0", 30.0, "anterior", None, 12.5)
+    assert "taken back 12.5 ms" in cam.describe()
+    cam.close()
+
+
 def test_frames_that_waited_in_the_drivers_queue_keep_their_capture_times():
     # The capture thread lagged: three buffers were already filled, 1/30 s apart, and grab()
     # hands them out 1 ms apart. Their times are when they were captured, not when dequeued.

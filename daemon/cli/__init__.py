@@ -42,6 +42,8 @@ Start here:
   vegbot audit hourly --since 7d                the audit log: last, hourly, models, export
   vegbot io status --config vegbot.toml         check the Modbus jet outputs
   vegbot io pulse --config vegbot.toml --lane 0 fire one jet to check the wiring
+  vegbot latency --config vegbot.toml --camera anterior --lane 3 --roi X0,Y0,X1,Y1
+                                                a camera's stamp latency, from an LED on a coil
 
 Exit codes: 0 ok, 64 usage, 65 bad data, 66 missing input, 69 device unavailable,
 74 I/O error, 76 the I/O module refused, 78 bad configuration."""
@@ -78,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     from daemon.cli.study import add_subcommand as add_study
 
     add_study(sub)
+    from daemon.cli.latency import add_subcommand as add_latency
+
+    add_latency(sub)
     return parser
 
 

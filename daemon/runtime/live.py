@@ -11,6 +11,7 @@ footage, a camera gone), so labels already decided reach the audit log before th
 
 from __future__ import annotations
 
+import functools
 import logging
 import signal
 import threading
@@ -31,7 +32,7 @@ from daemon.sources.capture import Capture, outages_text
 from daemon.sources.merge import EndOfStreams, Merger
 from daemon.sources.paced import PacedFileSource
 from daemon.sources.reopen import ReopeningCamera
-from daemon.sources.source import FrameSource
+from daemon.sources.source import FrameSource, V4L2Source
 
 log = logging.getLogger("vegbot.live")
 
@@ -51,13 +52,15 @@ class AuditError(VegbotError):
 
 
 def open_live_source(
-    source: str, fps: float, camera: str = "", timestamps: str | None = None
+    source: str, fps: float, camera: str = "", timestamps: str | None = None,
+    latency_ms: float = 0.0,
 ) -> FrameSource:
     """A V4L2 camera for a device (/dev/video*, or a stable /dev/v4l/by-id/ or udev link),
-    reopened by its stable name if it is lost; otherwise recorded footage played at its real
-    rate."""
+    reopened by its stable name if it is lost, its stamps taken back by latency_ms; otherwise
+    recorded footage played at its real rate (whose stamps are what they are)."""
     if source.startswith("/dev/") or source.isdigit():
-        return ReopeningCamera(source, fps, camera=camera)
+        opener = functools.partial(V4L2Source, latency_s=latency_ms / 1000.0)
+        return ReopeningCamera(source, fps, camera=camera, opener=opener)
     return PacedFileSource(source, fps, timestamps)
 
 
@@ -358,9 +361,10 @@ def _open_sources(cfg: Config) -> dict[str, FrameSource]:
     sources: dict[str, FrameSource] = {}
     try:
         for name in CAMERAS:
-            path = cfg.resolve_source(getattr(cfg.cameras, name).source)
+            cam = getattr(cfg.cameras, name)
             sources[name] = open_live_source(
-                path, cfg.cameras.fps, name, cfg.timestamps_of(name)
+                cfg.resolve_source(cam.source), cfg.cameras.fps, name, cfg.timestamps_of(name),
+                cam.latency_ms,
             )
     except BaseException:
         for src in sources.values():

@@ -201,10 +201,15 @@ class V4L2Source(FrameSource):
     MAX_CONSECUTIVE_FAILURES = 15  # ~0.5 s of nothing: the camera is gone
 
     def __init__(self, device: str, fps: float, width: int = 640, height: int = 480, *,
-                 capture: Any = None, clock: Callable[[], float] = time.monotonic) -> None:
+                 capture: Any = None, clock: Callable[[], float] = time.monotonic,
+                 latency_s: float = 0.0) -> None:
         """capture: an opened cv2.VideoCapture-like object instead of opening `device` (tests);
-        clock: the clock the driver stamps on, CLOCK_MONOTONIC (tests give their own)."""
+        clock: the clock the driver stamps on, CLOCK_MONOTONIC (tests give their own);
+        latency_s: how much later than the middle of its exposure a frame is stamped
+        ([cameras.X] latency_ms), taken off every stamp so that a frame's time is when the
+        belt was where the frame shows it."""
         self.name = device
+        self.latency_s = latency_s
         self.stats = SourceStats()
         self._clock = clock
         self._stamper = CaptureStamper(device)
@@ -247,12 +252,15 @@ class V4L2Source(FrameSource):
             if stamp.t is None:  # the switch onto the driver's clock (capture_stamp)
                 self.stats.rejected_by["stamp"] = self.stats.rejected_by.get("stamp", 0) + 1
             elif self.stats.accept(image):
-                yield Frame(index, stamp.t - self._t0, image)
+                yield Frame(index, stamp.t - self.latency_s - self._t0, image)
             index += 1
 
     def describe(self) -> str:
         w, h, fps = self.actual
-        return f"{self.name}: camera gives {w}x{h} at {fps:g} fps (asked 640x480 MJPG 30 fps)"
+        text = f"{self.name}: camera gives {w}x{h} at {fps:g} fps (asked 640x480 MJPG 30 fps)"
+        if self.latency_s:
+            text += f", stamps taken back {self.latency_s * 1000:g} ms to the exposure"
+        return text
 
     def close(self) -> None:
         self._cap.release()

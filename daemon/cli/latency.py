@@ -60,7 +60,7 @@ def cmd_latency(args: argparse.Namespace) -> int:
     if not 0 <= args.lane < len(io.lanes):
         raise ConfigError(f"--lane {args.lane}: no such lane; io.lanes has 0..{len(io.lanes) - 1}")
     widest = args.on_ms + 1000 / cfg.cameras.fps
-    if not 0 < args.on_ms or widest > io.max_on_ms:
+    if args.on_ms <= 0 or widest > io.max_on_ms:
         raise ConfigError(f"--on-ms {args.on_ms:g}: with a frame period added it must stay "
                           f"within io.max_on_ms ({io.max_on_ms:g})")
     cam = getattr(cfg.cameras, args.camera)

@@ -51,7 +51,7 @@ class LatencyEstimate:
                     else f", exposure about {self.exposure_ms:.1f} ms")
         return (f"{camera}: stamps are {self.latency_ms:.1f} ms after the exposure's middle "
                 f"({self.edges} edges, {self.frames} frames, resolution "
-                f"{self.resolution_ms:.1f} ms{exposure}, {self.against} frames against); set "
+                f"{self.resolution_ms:.1f} ms{exposure}, contrary frames {self.against}); set "
                 f"[cameras.{camera}] latency_ms = {self.latency_ms:.1f}")
 
 

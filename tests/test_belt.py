@@ -267,3 +267,22 @@ def test_the_steady_line_gives_way_at_the_onset_of_a_stop():
         true = 50.0 * 0.2 - 60.0 * ((2 / 15 + 0.2) ** 2 - (2 / 15) ** 2) / 2
         errs.append(abs(belt.travel(t, t + 0.2) - true))
     assert float(np.mean(errs)) < 1.2, np.mean(errs)
+
+
+def test_a_coarse_sample_counts_as_the_prediction_unless_it_shows_a_stop():
+    # Exact whole-view samples (the twin's belt moves whole pixels: every sample 50.0), then
+    # one tick seen only by a cut blob's edge at 55 cm/s and 0.5 s with nothing in view. At its
+    # value it became the speed (no window of exact knots fits one bent knot) and the 0.5 s
+    # extrapolated 2.5 cm too far; as the prediction the odometer stays on the belt.
+    belt = BeltMotion(50.0)
+    for k in range(30):
+        belt.advance(k / 15, [50.0, 50.0])
+    t = 30 / 15
+    assert belt.coarse_sample(t, 55.0) == pytest.approx(50.0)
+    assert belt.coarse_sample(t, 5.0) == 5.0  # off by more than the tolerance: a stop, as is
+    belt.advance(t, [belt.coarse_sample(t, 55.0)])
+    assert belt.coarse_sample(t, 55.0) is None  # this tick already has a sample
+    for k in range(31, 39):
+        belt.advance(k / 15, [])
+    assert belt.odometer(38 / 15) == pytest.approx(50.0 * 38 / 15, abs=0.05)
+    assert belt.speed_cm_s == pytest.approx(50.0, abs=0.01)

@@ -98,6 +98,29 @@ def test_a_cut_blob_tells_the_speed_only_when_no_whole_view_does():
     assert alone and all(v == pytest.approx(62.5) for v in alone)  # all there is: it counts
 
 
+def test_a_cut_blob_near_the_prediction_counts_as_the_prediction():
+    # A whole object leaves at 15 px a frame (37.5 cm/s); then only a cut blob is in view, its
+    # box edge running 16.5 px a frame (41.25 cm/s, within the tolerance of the prediction).
+    # Taken at its value, such a sample (55 or 66 cm/s on the twin's 50 cm/s belt) became the
+    # speed and was extrapolated through the empty ticks after it: the next objects 4-8 cm
+    # ahead at the jet. It tells only that the belt moved as predicted.
+    geom = BeltFrame("+x", PPC, 640, 480)
+    belt = BeltMotion(37.5)
+    tr = Tracker("anterior", TrackConfig(), geom, belt)
+    for f in range(20):
+        up = tr.update(f, f / 30, [blob(100 + 15 * f, 300)])
+        belt.advance(f / 30, up.speed_samples)
+    coarse = []
+    for f in range(20, 24):
+        right = 20 + 16.5 * (f - 20)
+        cut = Blob(right / 2, 100, right, 42, 0.0, 42.0 * right, True)
+        up = tr.update(f, f / 30, [cut])
+        coarse += up.speed_samples
+        belt.advance(f / 30, up.speed_samples)
+    assert coarse and all(v == pytest.approx(37.5, abs=1e-6) for v in coarse)
+    assert belt.speed_cm_s == pytest.approx(37.5, abs=1e-6)
+
+
 def test_short_blips_are_not_tracks():
     frames = [[blob(300, 240)]] * 2 + [[]] * 10
     dets, finished, _, tr = run(frames)

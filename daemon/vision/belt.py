@@ -333,6 +333,28 @@ class BeltMotion:
                 return None
         return speed
 
+    # --- a coarse sample (the jets' plan, docs/jets.md "Fire time") --------------------------
+
+    def coarse_sample(self, t: float, sample_cm_s: float) -> float | None:
+        """What a coarse velocity sample over the frame ending at t (a blob cut by the edge of
+        the view, followed by its own edge: on the twin its scatter was ten times a whole
+        view's, 8 against 0.8 cm/s) should count as in that tick. Within the tolerance of the
+        prediction it tells only that the belt moved as predicted: its scatter is far wider
+        than the prediction's, so it counts as the prediction. Taken at its value, one such
+        sample (55 or 66 cm/s on a 50 cm/s belt) became the speed fit's last knot and was
+        extrapolated through the empty ticks after it, putting the next objects 4-8 cm ahead
+        at the jet. Off the prediction by more than the tolerance it is returned as measured,
+        so a stop seen only by a cut blob is still judged as any tick's samples are. None: the
+        tick at t already has samples (the other camera's frame at the same stamp), which a
+        coarse one would only blur."""
+        if not self._t:
+            return sample_cm_s
+        if t <= self._t[-1] and self._open:
+            return None
+        # The prediction the tick at t is judged against (`advance` sets it for a new tick).
+        p = self._prior if t <= self._t[-1] else self.speed_at((self._t[-1] + t) / 2)
+        return p if abs(sample_cm_s - p) <= self._tolerance(p) else sample_cm_s
+
     # --- reading -----------------------------------------------------------------------------
 
     def speed_at(self, t: float) -> float:

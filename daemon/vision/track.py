@@ -177,8 +177,10 @@ class Tracker:
             # box of a cut blob turns and grows as more of it shows (on the twin such samples
             # scattered ten times wider than whole views, and ran fast by 7 %). So they count
             # only in a frame with no whole view, where they are all there is (an object
-            # parked across the edge still tells of a stop).
-            out.speed_samples = edge_samples
+            # parked across the edge still tells of a stop). Even then, one within the
+            # tolerance of the prediction counts as the prediction (BeltMotion.coarse_sample).
+            coarse = [self.belt.coarse_sample(t, s) for s in edge_samples]
+            out.speed_samples = [s for s in coarse if s is not None]
         for track in self.active:
             if track.id in coasting and track.last.frame != frame:
                 track.obs.append(self._coasted(track, frame, t))

@@ -99,6 +99,7 @@ class CropConfig:
 
 AGGREGATES = ("mean", "logit", "max")
 COLOUR_INPUTS = ("rgb", "centred", "rgb+centred", "detail", "rgb+detail")
+HEADS = ("flat", "flat+max", "flat+anomaly")  # daemon/learn/net.py ProduceNet
 
 
 @dataclass(frozen=True)
@@ -143,6 +144,18 @@ class LearnConfig:
     memory_per_class: int = 4000
     recent_fraction: float = 0.0  # share of a batch from the iota buffer when memory is on
     augment: bool = True  # random flips: produce has no up or left
+    # Beside the flips, each training crop turned by up to jitter_degrees, zoomed within
+    # (1 + jitter_scale), moved by up to jitter_shift of its side and relit within (1 +
+    # jitter_gain): how one object's crops differ from frame to frame (daemon/learn/augment.py).
+    jitter_degrees: float = 0.0
+    jitter_scale: float = 0.0
+    jitter_shift: float = 0.0
+    jitter_gain: float = 0.0
+    # What the fully connected layers see of the last convolution (daemon/learn/net.py HEADS):
+    # "flat" its pooled map; "flat+max" also each channel's maximum anywhere; "flat+anomaly" also
+    # a learnt score's maximum anywhere, added to the removed logit.
+    head: str = "flat"
+    dropout: float = 0.0  # share of the fully connected layer's inputs zeroed while training
     # Noisy labels: the target is (1 - s) on the label and s/2 on each class, so one mislabelled
     # object pulls less hard (0: plain cross-entropy).
     label_smoothing: float = 0.0
@@ -487,6 +500,12 @@ def _learn(t: Table) -> LearnConfig:
                                   maxval=1_000_000),
         recent_fraction=t.getfloat("recent_fraction", d.recent_fraction, minval=0.0, maxval=1.0),
         augment=t.getbool("augment", d.augment),
+        jitter_degrees=t.getfloat("jitter_degrees", d.jitter_degrees, minval=0.0, maxval=180.0),
+        jitter_scale=t.getfloat("jitter_scale", d.jitter_scale, minval=0.0, maxval=0.5),
+        jitter_shift=t.getfloat("jitter_shift", d.jitter_shift, minval=0.0, maxval=0.25),
+        jitter_gain=t.getfloat("jitter_gain", d.jitter_gain, minval=0.0, maxval=0.5),
+        head=t.getstr("head", d.head, choices=HEADS),
+        dropout=t.getfloat("dropout", d.dropout, minval=0.0, maxval=0.9),
         label_smoothing=t.getfloat("label_smoothing", d.label_smoothing, minval=0.0, maxval=0.5),
         calibrate=t.getbool("calibrate", d.calibrate),
         platt=t.getbool("platt", d.platt),

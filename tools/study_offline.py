@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from learn_ceiling import track_objects
 
+    from daemon.learn.augment import Jitter, jitter
     from daemon.learn.net import build_net
     from daemon.learn.recording import LABEL, load_recording
     from daemon.learn.study import describe, learn_config
@@ -46,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--steps", default="1000,3000,12000")
     p.add_argument("--transpose", action="store_true")
+    p.add_argument("--padding", default="zeros", choices=("zeros", "border", "reflection"),
+                   help="what a jitter turn brings in at the corners (the learner: zeros)")
+    p.add_argument("--tta", action="store_true",
+                   help="judge each crop as the mean p of its four flips")
     p.add_argument("--train-share", type=float, default=0.67)
     p.add_argument("--train-start", type=float, default=0.0)
     a = p.parse_args(argv)
@@ -69,6 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.beta, eps=cfg.eps,
                               weight_decay=cfg.l2)
     g = torch.Generator().manual_seed(cfg.seed)
+    # Its own generator, drawn from only when jitter is set: the flips' draws, and so the
+    # default result, are those of the tool before jitter existed.
+    jit = Jitter(cfg.jitter_degrees, cfg.jitter_scale, cfg.jitter_shift, cfg.jitter_gain,
+                 a.padding)
+    jrng = np.random.default_rng(cfg.seed)
     prior = float((y == 1).float().mean())
     shift = float(np.log(prior / (1 - prior)))
 
@@ -77,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         tally: dict[str, int] = {"tp": 0, "tn": 0, "fp": 0, "fn": 0}
         with torch.no_grad():
             for i in range(lo, hi):
-                z = net(torch.from_numpy(to_nchw(crops[i])))
+                xi = torch.from_numpy(to_nchw(crops[i]))
+                views = [xi, xi.flip(3), xi.flip(2), xi.flip(2).flip(3)] if a.tta else [xi]
+                z = net(torch.cat(views))
                 m = (z[:, 1] - z[:, 0]).numpy() + shift
                 said = float(np.mean(1 / (1 + np.exp(-m)))) >= 0.5
                 obj: dict[str, Any] = labels[i][2]
@@ -93,7 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     net.train()
     done = 0
     cpu = 0.0
-    print(f"{describe(cfg, rec.meta['learn'])}{' transpose' if a.transpose else ''}: train "
+    extra = "".join(f" {k}" for k in ("transpose", "tta") if getattr(a, k))
+    extra += f" padding={a.padding}" if a.padding != "zeros" else ""
+    print(f"{describe(cfg, rec.meta['learn'])}{extra}: train "
           f"{n_train - first} tracks ({len(y)} crops), test {len(labels) - n_train}")
     for target in (int(s) for s in a.steps.split(",")):
         t0 = time.thread_time()
@@ -107,7 +121,10 @@ def main(argv: list[str] | None = None) -> int:
             if a.transpose:
                 f = torch.rand(len(idx), generator=g) < 0.5
                 xb = torch.where(f[:, None, None, None], xb.transpose(2, 3), xb)
-            loss = torch.nn.functional.cross_entropy(net(xb), y[idx])
+            if jit.active:
+                xb = jitter(xb, jrng, jit)
+            loss = torch.nn.functional.cross_entropy(net(xb), y[idx],
+                                                     label_smoothing=cfg.label_smoothing)
             opt.zero_grad()
             loss.backward()
             opt.step()

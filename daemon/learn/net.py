@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from daemon.config import LearnConfig
+from daemon.config import HEADS, LearnConfig
 
 CLASSES = 2  # 0: kept, 1: removed
 
@@ -76,12 +76,26 @@ class ColourInput(nn.Module):
 
 
 class ProduceNet(nn.Module):
+    """head: what the fully connected layers see of the second convolution. "flat" is the
+    paper's (its 2x2 max-pooled map, flattened: where things are). "flat+max" adds each
+    channel's maximum over the whole map, and "flat+anomaly" adds to the removed logit the
+    maximum over the map of a 1x1 convolution's score: a 3 % bruise is then one strong place, not
+    3 % of an average that 97 % sound skin dilutes. dropout zeroes that share of the fully
+    connected layer's inputs while training (applied in forward, so no layer numbers move and a
+    checkpoint loads either way)."""
+
     def __init__(
         self, size: int, kernel: int, conv1: int, conv2: int, fc: int, global_pool: bool = False,
-        colour: str = "rgb",
+        colour: str = "rgb", head: str = "flat", dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.colour = ColourInput(colour, size)
+        if head not in HEADS:
+            raise ValueError(f"head {head!r} is not one of {HEADS}")
+        self.head = head
+        self.dropout = dropout
+        # The pooling is the last module of `features`, as before the heads existed, so the
+        # layers keep their numbers (features.0, .3, .4) in checkpoints.
         self.features = nn.Sequential(
             nn.Conv2d(self.colour.channels, conv1, kernel, padding=kernel // 2),
             nn.ReLU(inplace=True),
@@ -92,18 +106,32 @@ class ProduceNet(nn.Module):
             GlobalPool() if global_pool else nn.MaxPool2d(2),
         )
         flat = 2 * conv2 if global_pool else conv2 * (size // 4) * (size // 4)
+        if head == "flat+max":
+            flat += conv2
         self.classifier = nn.Sequential(
             nn.Flatten(),
             nn.Linear(flat, fc),
             nn.ReLU(inplace=True),
             nn.Linear(fc, CLASSES),
         )
+        if head == "flat+anomaly":
+            self.anomaly = nn.Conv2d(conv2, 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         # Pixels arrive as 0..255 so that the exported model takes crops as they are.
-        return self.classifier(self.features(self.colour(x)))
+        h = self.features[:-1](self.colour(x))
+        pooled = torch.flatten(self.features[-1](h), 1)
+        if self.head == "flat+max":
+            pooled = torch.cat([pooled, h.amax(dim=(2, 3))], dim=1)
+        if self.dropout:
+            pooled = nn.functional.dropout(pooled, self.dropout, self.training)
+        z = self.classifier(pooled)
+        if self.head == "flat+anomaly":
+            score = self.anomaly(h).amax(dim=(2, 3))  # N x 1: the most unlike place
+            z = z + torch.cat([torch.zeros_like(score), score], dim=1)
+        return z
 
 
 def build_net(cfg: LearnConfig) -> ProduceNet:
     return ProduceNet(cfg.input_size, cfg.kernel, cfg.conv1, cfg.conv2, cfg.fc, cfg.global_pool,
-                      cfg.input_colour)
+                      cfg.input_colour, cfg.head, cfg.dropout)

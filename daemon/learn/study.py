@@ -169,5 +169,7 @@ def with_predictions(events: list[dict[str, Any]],
 def describe(cfg: LearnConfig, recorded: dict[str, Any]) -> str:
     """The settings that differ from the recorded ones, as KEY=VALUE."""
     now = asdict(cfg)
-    diff = [f"{k}={v}" for k, v in now.items() if recorded.get(k) != v]
+    default = asdict(LearnConfig())
+    # A key newer than the recording was at its default there.
+    diff = [f"{k}={v}" for k, v in now.items() if recorded.get(k, default[k]) != v]
     return " ".join(diff) if diff else "as recorded"

@@ -22,8 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from daemon.config import COLOUR_INPUTS, LearnConfig
+from daemon.config import COLOUR_INPUTS, HEADS, LearnConfig
 from daemon.errors import DataError
+from daemon.learn.augment import Jitter, jitter
 from daemon.learn.export import parity, to_onnx
 from daemon.learn.memory import TrainingMemory
 from daemon.learn.net import ProduceNet, build_net
@@ -77,6 +78,8 @@ class Trainer:
         self.average = copy.deepcopy(self.net) if cfg.average_decay > 0 else None
         self.memory = TrainingMemory(cfg.buffer_frames, cfg.memory_per_class, cfg.recent_fraction)
         self.rng = np.random.default_rng(cfg.seed)
+        self.jitter = Jitter(cfg.jitter_degrees, cfg.jitter_scale, cfg.jitter_shift,
+                             cfg.jitter_gain)
         self.step_count = 0
         self.version = 0
         self.state_dir = Path(state_dir)
@@ -112,6 +115,8 @@ class Trainer:
         x = torch.from_numpy(to_nchw(images))
         if self.cfg.augment:
             x = self._flip(x)
+        if self.jitter.active:
+            x = jitter(x, self.rng, self.jitter)
         x = x.contiguous(memory_format=torch.channels_last)
         y = torch.from_numpy(labels)
         self.batch_mix.append(float(labels.mean()))
@@ -249,6 +254,10 @@ class Trainer:
         # before input_colour existed (all rgb) still resume under input_colour = "rgb"; under
         # the default they are refused as another net's (docs/learning.md, "The colour input").
         colour = COLOUR_INPUTS.index(c.input_colour)
+        head = HEADS.index(c.head)
+        # Likewise the head, after the colour, only when it is not the paper's.
+        if head:
+            return shape + (colour, head)
         return shape + (colour,) if colour else shape
 
     def save_checkpoint(self, memory: bool = True) -> list[Path]:
@@ -324,7 +333,8 @@ class Trainer:
                 f"{path}: checkpoint is format {ck.get('format')} for a net of shape "
                 f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool"
-                "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail])"
+                "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail"
+                "[, head: 1 flat+max, 2 flat+anomaly]])"
             )
         try:
             self.net.load_state_dict(ck["net"])

@@ -1,3 +1,5 @@
+import random
+
 import numpy as np
 import pytest
 
@@ -286,3 +288,35 @@ def test_a_coarse_sample_counts_as_the_prediction_unless_it_shows_a_stop():
         belt.advance(k / 15, [])
     assert belt.odometer(38 / 15) == pytest.approx(50.0 * 38 / 15, abs=0.05)
     assert belt.speed_cm_s == pytest.approx(50.0, abs=0.01)
+
+
+def test_a_ramp_seen_only_by_cut_blobs_is_followed():
+    # Whole views every other tick (positions in whole pixels at 6 px/cm, as the twin's), cut
+    # blobs (scatter 4 cm/s more) between them; the belt begins
+    # to slow at 10 cm/s^2 at 4 s, seen by whole views until 4.5 s, then by cut blobs alone
+    # while it slows to 40 cm/s (at 5 s) and runs on. Counted as the prediction, cut samples
+    # kept the speed the whole views last gave (or the fit's deceleration past the ramp's end).
+    # Weighed against the prediction by their variances (its own grows with the gap since the
+    # last whole view and the acceleration it carries) they pull it onto the belt.
+    rng = random.Random(3)
+
+    def travel(t: float) -> float:  # the belt's: 50 cm/s, the ramp, then 40
+        r = min(max(t - 4.0, 0.0), 1.0)
+        return 50.0 * min(t, 4.0) + 50.0 * r - 5.0 * r * r + 40.0 * max(t - 5.0, 0.0)
+
+    belt = BeltMotion(50.0)
+    fps = 15
+    t0 = 1 / fps
+    for k in range(1, 8 * fps):
+        t = k / fps
+        v = (round(travel(t) * 6) - round(travel(t - 1 / fps) * 6)) / 6 * fps  # whole pixels
+        if t < 4.5 and k % 2 == 0:
+            belt.advance(t, [v, v])
+        else:
+            c = belt.coarse_sample(t, v + rng.gauss(0.0, 4.0))
+            belt.advance(t, [c] if c is not None else [])
+    t = (8 * fps - 1) / fps
+    # (Over seeds 0-19 of the cut blobs' scatter the blend ended 1-6 cm off, at 37-45 cm/s;
+    # the prediction alone 15.7 cm off at 45 cm/s in 18 of them.)
+    assert belt.odometer(t) - belt.odometer(t0) == pytest.approx(travel(t) - travel(t0), abs=7.0)
+    assert belt.speed_cm_s == pytest.approx(40.0, abs=6.0)

@@ -123,6 +123,14 @@ class BeltMotion:
         # Odometer spans (cm) extrapolated through a gap in the measurements (GUESS_S or
         # longer): their travel is a guess. Bounded: only recent spans can matter.
         self.guessed: deque[tuple[float, float]] = deque(maxlen=64)
+        # Coarse samples (`coarse_sample`) weighed against the prediction by their variances:
+        # the cut blobs' scatter, from their samples against the whole views around them, and
+        # how fast the prediction strays from the belt, from the whole views' innovations.
+        self._coarse_t: float | None = None  # the tick coarse_sample last judged
+        self._coarse_open: list[tuple[float, float]] = []  # raw, since the last whole view
+        self._coarse_resid: deque[float] = deque(maxlen=200)
+        self._whole: tuple[float, float] | None = None  # (t, velocity) of the last whole view
+        self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
 
     @property
     def rejected(self) -> int:
@@ -161,6 +169,25 @@ class BeltMotion:
             self.samples += len(samples_cm_s)
             self._open += samples_cm_s
             self._measure()
+            if self._coarse_t != t:
+                self._whole_view(t)
+
+    def _whole_view(self, t: float) -> None:
+        """A tick measured by whole views: how far the prediction strayed since the last one,
+        and the scatter of the coarse samples between the two about the belt they bracket."""
+        v = self._v[-1]
+        last = self._whole
+        if v is None or (last is not None and last[0] >= t):
+            return
+        if last is not None:
+            gap = t - last[0]
+            if gap <= self._steady_s:
+                self._innov.append(((v - self._prior) ** 2, gap))
+                for tc, s in self._coarse_open:
+                    belt = last[1] + (v - last[1]) * (tc - last[0]) / gap
+                    self._coarse_resid.append(abs(s - belt))
+        self._coarse_open = []
+        self._whole = (t, v)
 
     def _tolerance(self, speed: float) -> float:
         # Scaled by the predicted (or the belt's nominal) speed, never by the samples: an
@@ -339,8 +366,11 @@ class BeltMotion:
         """What a coarse velocity sample over the frame ending at t (a blob cut by the edge of
         the view, followed by its own edge: on the twin its scatter was ten times a whole
         view's, 8 against 0.8 cm/s) should count as in that tick. Within the tolerance of the
-        prediction it tells only that the belt moved as predicted: its scatter is far wider
-        than the prediction's, so it counts as the prediction. Taken at its value, one such
+        prediction it is weighed against the prediction by their variances (`_coarse_gain`):
+        while whole views keep the prediction on the belt it counts as the prediction, and as
+        the gap since the last whole view grows, or the prediction carries a ramp, it counts
+        for more (counted as the prediction always, cut blobs alone never followed a ramp, and
+        the odometer fell behind it: docs/jets.md "Fire time"). Taken at its value, one such
         sample (55 or 66 cm/s on a 50 cm/s belt) became the speed fit's last knot and was
         extrapolated through the empty ticks after it, putting the next objects 4-8 cm ahead
         at the jet. Off the prediction by more than the tolerance it is returned as measured,
@@ -353,7 +383,33 @@ class BeltMotion:
             return None
         # The prediction the tick at t is judged against (`advance` sets it for a new tick).
         p = self._prior if t <= self._t[-1] else self.speed_at((self._t[-1] + t) / 2)
-        return p if abs(sample_cm_s - p) <= self._tolerance(p) else sample_cm_s
+        self._coarse_t = t
+        self._coarse_open.append((t, sample_cm_s))
+        if abs(sample_cm_s - p) > self._tolerance(p):
+            return sample_cm_s
+        return p + self._coarse_gain(t) * (sample_cm_s - p)
+
+    def _coarse_gain(self, t: float) -> float:
+        """The weight of a coarse sample against the prediction, by their variances (a
+        Kalman gain): the prediction's grows with the time since the last whole view, at the
+        rate the whole views found it strayed (their squared innovations per second of gap,
+        less their own noise); the coarse sample's is its scatter about the whole views around
+        it. Until both are known (10 of each), none: the prediction stands, as on a belt whose
+        whole views never strayed from it."""
+        if len(self._coarse_resid) < 10 or len(self._innov) < 10 or self._whole is None:
+            return 0.0
+        noise = self._noise if len(self._residuals) >= 10 else 0.0
+        strayed = sum(e for e, _ in self._innov) - len(self._innov) * noise * noise
+        rate = max(strayed, 0.0) / sum(g for _, g in self._innov)
+        gap = t - self._whole[0]
+        # A ramp the prediction follows may end at any moment within the gap: off by up to
+        # |a| * gap, uniformly likely, a mean square of a third of its square.
+        var_p = rate * gap + (self.accel_cm_s2 * min(gap, self._reach_s)) ** 2 / 3.0
+        # Their mean square, not a robust scale: most cut blobs step whole pixels as a whole
+        # view does, and a few are far off (their box turning as more of the object shows);
+        # the weight that errs least on average is set by the variance, tails included.
+        var_c = statistics.fmean(x * x for x in self._coarse_resid)
+        return var_p / (var_p + var_c) if var_p > 0 else 0.0
 
     # --- reading -----------------------------------------------------------------------------
 

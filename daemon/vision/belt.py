@@ -127,7 +127,9 @@ class BeltMotion:
         # the cut blobs' scatter, from their samples against the whole views around them, and
         # how fast the prediction strays from the belt, from the whole views' innovations.
         self._coarse_t: float | None = None  # the tick coarse_sample last judged
-        self._coarse_open: list[tuple[float, float]] = []  # raw, since the last whole view
+        # raw, since the last whole view (bounded: a view only cut blobs cross never clears it,
+        # and samples further than steady_s from a whole view are not used)
+        self._coarse_open: deque[tuple[float, float]] = deque(maxlen=64)
         self._coarse_resid: deque[float] = deque(maxlen=200)
         self._whole: tuple[float, float] | None = None  # (t, velocity) of the last whole view
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
@@ -186,7 +188,7 @@ class BeltMotion:
                 for tc, s in self._coarse_open:
                     belt = last[1] + (v - last[1]) * (tc - last[0]) / gap
                     self._coarse_resid.append(abs(s - belt))
-        self._coarse_open = []
+        self._coarse_open.clear()
         self._whole = (t, v)
 
     def _tolerance(self, speed: float) -> float:

@@ -31,3 +31,9 @@ class DataError(VegbotError):
     """An input file (truth, events) that is malformed."""
 
     exit_code = EX_DATAERR
+
+
+class DeviceUnavailable(VegbotError):
+    """A device the command drives (the I/O module) that does not answer or does not obey."""
+
+    exit_code = EX_UNAVAILABLE

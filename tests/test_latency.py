@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from daemon.cli import main
-from daemon.cli.latency import measure_latency
-from daemon.errors import DataError
+from daemon.cli.latency import _LightWatcher, measure_latency
+from daemon.errors import ConfigError, DataError
 from daemon.sources.latency import estimate_latency
 from daemon.sources.source import V4L2Source
 from firmware_io.config import parse_io_config
@@ -155,20 +155,38 @@ def test_the_command_measures_a_cameras_latency_through_a_real_module():
         coil = io.lanes[2]
         cap = LedCamera(device, coil, latency=0.031, exposure=0.006, period=1 / 60)
         source = V4L2Source("/dev/video0", 60.0, capture=cap)
-        est, planned = measure_latency(source, outputs, 2, LedCamera.BOX, edges=24, on_s=0.1,
-                                       fps=60.0)
+        watcher = _LightWatcher(source, LedCamera.BOX)
+        est, planned = measure_latency(watcher, outputs, 2, edges=24, on_s=0.1, fps=60.0)
         seen = [(t, on) for t, c, on in device.edges() if c == coil]
     finally:
         outputs.close()
     assert [on for _, on in seen] == [on for _, on in planned]  # each edge reached the module
     # What the command measures is stamp minus the edge as the writer aimed it: the camera's
     # latency plus however late the writer's edges reached the module (the fake camera sees
-    # the module's real edges): 0.2-1 ms on a quiet loopback, up to several ms on a loaded
-    # machine, and not the same for every edge. The estimate must lie within that spread.
-    late = [(s - p) * 1000 for (s, _), (p, _) in zip(seen, planned, strict=True)]
-    assert 31.0 + min(late) - 0.5 <= est.latency_ms <= 31.0 + max(late) + 0.5, (est, late)
+    # the module's real edges): 0.2-1 ms each on a quiet loopback, more and edge by edge on a
+    # loaded machine. The estimate is the camera's 31 ms plus the edges' typical lateness, to
+    # its resolution and the spread of that lateness between edges.
+    late = sorted((s - p) * 1000 for (s, _), (p, _) in zip(seen, planned, strict=True))
+    spread = late[int(0.9 * len(late))] - late[int(0.1 * len(late))]
+    typical = late[len(late) // 2]
+    assert abs(est.latency_ms - (31.0 + typical)) <= est.resolution_ms + 1.0 + spread, (est, late)
+    assert est.edges == 24
     # (The exposure is checked on synthetic frames above: here the edges' spread of lateness
     # widens the ramp, and a loaded machine leaves too few straddling frames to fit.)
+
+
+def test_a_box_outside_the_image_fires_no_pulse():
+    io = parse_io_config({"backend": "sim", "writer": "thread", "timeout_ms": 500})
+    outputs = open_outputs(io)
+    try:
+        cap = LedCamera(outputs.device, io.lanes[0], latency=0.03, exposure=0.0, period=1 / 60)
+        watcher = _LightWatcher(V4L2Source("/dev/video0", 60.0, capture=cap), (500, 500, 510, 510))
+        with pytest.raises(ConfigError, match="outside the 160x120 image"):
+            measure_latency(watcher, outputs, 0, edges=10, on_s=0.1, fps=60.0)
+        time.sleep(1.2)  # past when the first pulse would have been due
+        assert not [e for e in outputs.device.edges() if e[2]]
+    finally:
+        outputs.close()
 
 
 def write_scene(tmp_path, camera_source: str, io: str = "") -> str:
@@ -197,3 +215,10 @@ def test_the_command_refuses_a_recording_and_a_dry_run_module(tmp_path, capsys):
     bad = ["--camera", "anterior", "--lane", "0", "--roi", "10,0,5,10"]
     assert main(["latency", "--config", write_scene(tmp_path, "/dev/video0", io), *bad]) == 78
     assert "needs 0 <= X0 < X1" in capsys.readouterr().err
+    # Pulses the writer would cut short (duty cap) end at no planned edge: refused up front.
+    tight = io + "\nmax_duty = 0.3"
+    args = ["--camera", "anterior", "--lane", "0", "--roi", "0,0,10,10"]
+    assert main(["latency", "--config", write_scene(tmp_path, "/dev/video0", tight), *args]) == 78
+    assert "over io.max_duty (0.3)" in capsys.readouterr().err
+    nan = [*args, "--on-ms", "nan"]
+    assert main(["latency", "--config", write_scene(tmp_path, "/dev/video0", io), *nan]) == 78

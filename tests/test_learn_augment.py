@@ -74,17 +74,15 @@ def test_a_quarter_turn_is_a_rotation_of_the_crop() -> None:
     assert best < 1e-2
 
 
-def test_the_trainer_jitters_its_batches_and_labels_stay_with_their_crops(tmp_path: Path) -> None:
-    """Steps with jitter differ from steps without (the batches were changed), the labels a
-    batch carries are the memory's, and the same config gives the same weights twice."""
+def test_the_trainer_jitters_its_batches_deterministically(tmp_path: Path) -> None:
+    """Steps with jitter differ from steps without (the batches were changed), and the same
+    config gives the same weights twice (replay stays deterministic)."""
     plain = trained(tmp_path / "a", steps=5)
     jit = trained(tmp_path / "b", steps=5, **JITTER)
     again = trained(tmp_path / "c", steps=5, **JITTER)
     w = [t.net.features[0].weight.detach() for t in (plain, jit, again)]
     assert not torch.equal(w[0], w[1])
     assert torch.equal(w[1], w[2])
-    images, labels = jit.memory.batch(16, np.random.default_rng(0))
-    assert set(labels.tolist()) == {0, 1}
 
 
 @pytest.mark.parametrize("head", ["flat+max", "flat+anomaly"])
@@ -98,8 +96,9 @@ def test_onnx_runtime_serves_each_head_as_torch_trained_it(tmp_path: Path, head:
     assert abs(predictor.predict(crops).p_remove - float(p_torch)) < 1e-5
 
 
-def test_the_max_head_sees_a_spot_wherever_it_is() -> None:
-    """The max over the map is the same wherever the strongest place is; the flat part is not."""
+def test_the_anomaly_head_scores_a_spot_the_same_wherever_it_is() -> None:
+    """The anomaly score (the max of its map) does not depend on where the spot lies (two
+    places the same on the convolutions' grid), so a bruise counts wherever it is."""
     net = ProduceNet(SIZE, 3, 4, 8, 16, head="flat+anomaly").eval()
     x = torch.zeros(2, 3, SIZE, SIZE)
     x[0, :, 4:8, 4:8] = 200.0

@@ -13,6 +13,7 @@ latency to set as `[cameras.anterior] latency_ms` (daemon/sources/latency.py say
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import threading
 import time
@@ -21,12 +22,13 @@ from typing import Any
 import numpy as np
 
 from daemon.config import Config, load_config
-from daemon.errors import ConfigError, SourceError, VegbotError
+from daemon.errors import ConfigError, DeviceUnavailable, SourceError
 from daemon.sources.capture import clock_origin
 from daemon.sources.latency import LatencyEstimate, estimate_latency
 from daemon.sources.source import FrameSource
 
 SETTLE_S = 1.0  # frames before the first edge: the camera's exposure control settles
+FRAME_WAIT_S = 2.0  # a camera silent this long is stuck or gone
 TAIL_S = 0.3  # frames after the last edge, to see it
 
 
@@ -59,10 +61,7 @@ def cmd_latency(args: argparse.Namespace) -> int:
     io = _io_config(cfg)
     if not 0 <= args.lane < len(io.lanes):
         raise ConfigError(f"--lane {args.lane}: no such lane; io.lanes has 0..{len(io.lanes) - 1}")
-    widest = args.on_ms + 1000 / cfg.cameras.fps
-    if args.on_ms <= 0 or widest > io.max_on_ms:
-        raise ConfigError(f"--on-ms {args.on_ms:g}: with a frame period added it must stay "
-                          f"within io.max_on_ms ({io.max_on_ms:g})")
+    _check_on_ms(args.on_ms, cfg.cameras.fps, io)
     cam = getattr(cfg.cameras, args.camera)
     source_name = cfg.resolve_source(cam.source)
     if not (source_name.startswith("/dev/") or source_name.isdigit()):
@@ -73,17 +72,40 @@ def cmd_latency(args: argparse.Namespace) -> int:
 
     # Latency 0: the stamps as the driver gives them, whatever the config says now.
     source = V4L2Source(source_name, cfg.cameras.fps)
-    outputs = open_outputs(io)
+    watcher: _LightWatcher | None = None
     try:
-        est, _ = measure_latency(source, outputs, args.lane, roi, edges=args.edges,
-                                 on_s=args.on_ms / 1000, fps=cfg.cameras.fps, seed=args.seed)
+        outputs = open_outputs(io)
+        try:
+            watcher = _LightWatcher(source, roi)
+            est, _ = measure_latency(watcher, outputs, args.lane, edges=args.edges,
+                                     on_s=args.on_ms / 1000, fps=cfg.cameras.fps,
+                                     seed=args.seed, target=io.target())
+        finally:
+            outputs.close()
     finally:
-        outputs.close()
-        source.close()
+        # A camera stuck inside grab() keeps its thread: releasing the capture under it is
+        # not safe in OpenCV, and the thread (a daemon) ends with the process.
+        if watcher is None or not watcher.alive():
+            source.close()
     print(est.line(args.camera))
     if cam.latency_ms:
         print(f"(the config has latency_ms = {cam.latency_ms:g} now)")
     return 0
+
+
+def _check_on_ms(on_ms: float, fps: float, io: Any) -> None:
+    """The widest pulse (on_ms plus a frame period) within io.max_on_ms, and the busiest duty
+    window within io.max_duty: a pulse the writer cuts short or refuses ends at no planned edge."""
+    widest = (on_ms + 1000 / fps) / 1000
+    if not math.isfinite(on_ms) or on_ms <= 0 or widest * 1000 > io.max_on_ms:
+        raise ConfigError(f"--on-ms {on_ms:g}: with a frame period added it must stay "
+                          f"within io.max_on_ms ({io.max_on_ms:g})")
+    spacing = 3 * on_ms / 1000  # pulse starts are at least this far apart (measure_latency)
+    window = io.duty_window_s
+    busiest = (math.floor(window / spacing) + 1) * widest
+    if min(busiest, window) > io.max_duty * window:
+        raise ConfigError(f"--on-ms {on_ms:g}: its pulses could use {busiest / window:.0%} of "
+                          f"a {window:g} s window, over io.max_duty ({io.max_duty:g})")
 
 
 def parse_box(text: str) -> tuple[int, int, int, int]:
@@ -104,20 +126,21 @@ def _io_config(cfg: Config) -> Any:
 
 
 def measure_latency(
-    source: FrameSource, outputs: Any, lane: int, roi: tuple[int, int, int, int], *,
-    edges: int, on_s: float, fps: float, seed: int = 0,
+    watcher: _LightWatcher, outputs: Any, lane: int, *, edges: int, on_s: float, fps: float,
+    seed: int = 0, target: str = "the I/O module",
 ) -> tuple[LatencyEstimate, list[tuple[float, bool]]]:
     """Pulse `lane` edges // 2 times (on for on_s, off for 2 on_s, each plus a random part of
     a frame period, so the edges fall at every phase of the camera's frames) and estimate the
-    latency from the frames of `source` (stamped on time.monotonic(), as V4L2Source is).
-    Returns the estimate and the edges as planned (time.monotonic() s, on after it)."""
+    latency from the frames the watcher reads (stamped on time.monotonic(), as V4L2Source
+    is). Returns the estimate and the edges as planned (time.monotonic() s, on after it)."""
     if not outputs.wait_ready(5.0):
-        raise VegbotError(f"I/O module not ready: {outputs.health().get('last_error')}")
-    watcher = _LightWatcher(source, roi)
+        raise DeviceUnavailable(f"{target}: not ready: {outputs.health().get('last_error')}")
     watcher.start()
     try:
-        if not watcher.first.wait(5.0):
-            raise SourceError(f"{source.name}: no frame in 5 s")
+        if not watcher.first.wait(FRAME_WAIT_S):
+            raise SourceError(f"{watcher.source.name}: no frame in {FRAME_WAIT_S:g} s")
+        if watcher.error is not None:  # before any pulse: a bad --roi fires nothing
+            raise watcher.error
         rng = random.Random(seed)
         t = time.monotonic() + SETTLE_S
         planned: list[tuple[float, bool]] = []
@@ -130,17 +153,22 @@ def measure_latency(
             t += width + 2 * on_s + rng.uniform(0, 1 / fps)
         end = planned[-1][0] + TAIL_S
         while time.monotonic() < end and watcher.error is None:
+            if time.monotonic() - watcher.last_frame_at > FRAME_WAIT_S:
+                raise SourceError(f"{watcher.source.name}: no frame for {FRAME_WAIT_S:g} s")
             time.sleep(0.05)
-        outputs.wait_idle(1.0)
+        idle = outputs.wait_idle(1.0)
     finally:
         watcher.stop()
     if watcher.error is not None:
         raise watcher.error
     h = outputs.health()
-    if h.get("late_skipped") or h.get("failed_writes") or h.get("duty_limited"):
-        raise VegbotError(f"lane {lane}: the writer did not switch every edge on time "
-                          f"({h.get('late_skipped')} late, {h.get('failed_writes')} failed, "
-                          f"{h.get('duty_limited')} duty-limited)")
+    if not idle or not h.get("writer_alive", True) or not h.get("connected", True):
+        raise DeviceUnavailable(f"{target}: the writer lost the module during the measurement: "
+                                f"{h.get('last_error') or 'no answer'}")
+    bad = {k: h.get(k) for k in ("late_skipped", "failed_writes", "duty_limited", "forced_off")}
+    if any(bad.values()):
+        raise DeviceUnavailable(f"{target}: lane {lane}'s edges were not all switched as planned "
+                                f"({', '.join(f'{v} {k}' for k, v in bad.items() if v)})")
     return estimate_latency(planned, watcher.frames), planned
 
 
@@ -151,6 +179,7 @@ class _LightWatcher:
         self.source = source
         self.roi = roi
         self.frames: list[tuple[float, float]] = []
+        self.last_frame_at = time.monotonic()
         self.first = threading.Event()
         self.error: BaseException | None = None
         self._stop = threading.Event()
@@ -163,6 +192,9 @@ class _LightWatcher:
         self._stop.set()
         self._thread.join(2.0)
 
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
     def _run(self) -> None:
         origin = clock_origin(self.source) or 0.0
         x0, y0, x1, y1 = self.roi
@@ -173,6 +205,7 @@ class _LightWatcher:
                     h, w = frame.image.shape[:2]
                     raise ConfigError(f"--roi {x0},{y0},{x1},{y1}: outside the {w}x{h} image")
                 self.frames.append((origin + frame.t, float(np.mean(box))))
+                self.last_frame_at = time.monotonic()
                 self.first.set()
                 if self._stop.is_set():
                     return

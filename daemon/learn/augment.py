@@ -24,7 +24,7 @@ class Jitter:
     degrees: float = 0.0  # turn by up to this, either way
     scale: float = 0.0  # zoom by a factor within (1 + scale) either way
     shift: float = 0.0  # move by up to this share of the side, each axis
-    gain: float = 0.0  # brightness within (1 + gain) either way, each channel within half that
+    gain: float = 0.0  # brightness x (1 + gain) either way, each channel x (1 + gain/2) more
     padding: str = "zeros"  # what a turn brings in at the corners (grid_sample's padding_mode)
 
     @property

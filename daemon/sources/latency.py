@@ -41,7 +41,7 @@ class LatencyEstimate:
     latency_ms: float  # stamp minus the exposure's middle
     resolution_ms: float  # gap between the nearest frames either side of the crossing
     exposure_ms: float | None  # from the ramp of straddling frames; None without enough
-    edges: int
+    edges: int  # edges with frames around them
     frames: int  # frame-edge samples used
     against: int  # frames whose share contradicts the crossing
     contrast: float  # grey levels between light off and on
@@ -72,7 +72,7 @@ def estimate_latency(
         raise DataError(
             f"latency: the light changed the region's grey level by {contrast:.1f} "
             f"(noise {noise:.1f}): is the lane's light in the camera's view and inside --roi?")
-    samples = _samples(edges, frames, lo, contrast)
+    samples, seen_edges = _samples(edges, frames, lo, contrast)
     if len(samples) < 10:
         raise DataError(f"latency: only {len(samples)} frames lie near an edge")
     cut, against = _crossing(samples)
@@ -98,7 +98,7 @@ def estimate_latency(
             latency, exposure = fitted
     return LatencyEstimate(
         latency_ms=latency * 1000, resolution_ms=resolution * 1000,
-        exposure_ms=None if exposure is None else exposure * 1000, edges=len(edges),
+        exposure_ms=None if exposure is None else exposure * 1000, edges=seen_edges,
         frames=len(samples), against=against, contrast=contrast)
 
 
@@ -118,19 +118,22 @@ def _reach(edges: list[tuple[float, bool]]) -> float:
 
 
 def _samples(edges: list[tuple[float, bool]], frames: list[tuple[float, float]], lo: float,
-             contrast: float) -> list[tuple[float, float]]:
+             contrast: float) -> tuple[list[tuple[float, float]], int]:
     """(d, share changed) of each frame within half the shortest gap between edges of an
-    edge, sorted by d."""
+    edge, sorted by d; and how many edges had such frames."""
     out = []
     reach = _reach(edges)
+    seen = 0
     for t, on in edges:
+        n = len(out)
         for s, b in frames:
             d = s - t
             if -reach < d < reach:
                 share = (b - lo) / contrast
                 out.append((d, share if on else 1.0 - share))
+        seen += len(out) > n
     out.sort()
-    return out
+    return out, seen
 
 
 def _crossing(samples: list[tuple[float, float]]) -> tuple[int, int]:

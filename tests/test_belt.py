@@ -267,3 +267,32 @@ def test_the_steady_line_gives_way_at_the_onset_of_a_stop():
         true = 50.0 * 0.2 - 60.0 * ((2 / 15 + 0.2) ** 2 - (2 / 15) ** 2) / 2
         errs.append(abs(belt.travel(t, t + 0.2) - true))
     assert float(np.mean(errs)) < 1.2, np.mean(errs)
+
+
+def test_a_lone_object_seen_every_other_frame_shows_a_stop():
+    # A lone object matched only every other frame as the belt stops: each sample held off the
+    # prediction (slower) was followed by a tick with none. A held run lost on such a tick was
+    # never confirmed, and the odometer ran on at 50 cm/s over a standing belt.
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [0.0] * 12
+    true = _drive(belt, speeds, lambda k, v: [v] if k < 30 or k % 2 == 0 else [])
+    assert belt.odometer(40 / FPS) == pytest.approx(true[40], abs=1e-6)
+    assert belt.speed_cm_s == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_run_confirmed_as_the_belt_is_integrated_at_its_own_samples():
+    # 65 cm/s seen by three objects; then the two tracks of a touching pair, alone in view, are
+    # slow twice (their blobs cut anew: two ticks off the prediction the same way, slower, are
+    # taken for a hard slowdown); then a lone object shows 65 again, faster than the falling
+    # prediction: held until off the same way for as long as the speed fit spans, then
+    # confirmed. Left as predicted, the held run had lost (65 - 40) x 0.3 s = 7.5 cm for good.
+    belt = BeltMotion(50.0)
+    pair = {60: [40.0, 40.0], 61: [40.0, 40.0]}
+
+    def samples(k: int, v: float) -> list[float]:
+        return pair.get(k, [v, v, v] if k < 60 else [v])
+
+    true = _drive(belt, [65.0] * 90, samples)
+    lost = 2 * (65.0 - 40.0) / FPS  # the pair's two ticks, taken for the belt
+    assert belt.odometer(89 / FPS) == pytest.approx(true[89] - lost, abs=0.05)
+    assert belt.speed_cm_s == pytest.approx(65.0, abs=0.5)

@@ -10,7 +10,7 @@ import bisect
 import math
 import statistics
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +47,43 @@ class BeltFrame:
         ux, uy = self.axis
         d = travel_cm * self.px_per_cm
         return d * ux, d * uy
+
+
+@dataclass(frozen=True)
+class _Held:
+    """A run of ticks held off the prediction the same way (integrated as predicted until the
+    run is confirmed as the belt, or dropped): its ticks, oldest first, each with its sample
+    (the tick's median) or None where the tick had no samples."""
+
+    ticks: tuple[tuple[float, float | None], ...]
+    deviation: float  # of the last tick with a sample, from its prediction
+    last_sampled: bool  # the run's last tick has a sample (no empty tick since)
+
+    @property
+    def start(self) -> float:
+        return self.ticks[0][0]
+
+    @property
+    def sample(self) -> float:
+        return next(m for _, m in reversed(self.ticks) if m is not None)
+
+    def velocities(self, after: float) -> list[float]:
+        """A velocity for each tick: its sample, and for a tick with none the samples around
+        it interpolated in time (after: the confirming tick's velocity, the run's next)."""
+        known = [(t, m) for t, m in self.ticks if m is not None]
+        out: list[float] = []
+        for t, m in self.ticks:
+            if m is not None:
+                out.append(m)
+                continue
+            before = [k for k in known if k[0] < t][-1]  # a run begins with a sampled tick
+            nxt = next((k for k in known if k[0] > t), None)
+            if nxt is None:
+                out.append(after)
+            else:
+                w = (t - before[0]) / (nxt[0] - before[0])
+                out.append(before[1] + (nxt[1] - before[1]) * w)
+        return out
 
 
 class BeltMotion:
@@ -104,14 +141,15 @@ class BeltMotion:
         self._anchor = (0.0, 0.0)
         self._reach_s = 0.0
         # The open tick (the last knot): its samples (a second camera may add more at the same
-        # stamp), the prediction they are judged against, and the previous knot as it stood.
+        # stamp), the prediction they are judged against, and the knots before it that this
+        # tick may re-integrate (the held run's, or the last one), as they stood.
         self._open: list[float] = []
         self._prior = nominal_cm_s
-        self._prev: tuple[float, float | None] | None = None
-        # A tick off the prediction, held: (its sample, its deviation, the first tick of the run
-        # of ticks held off the same way), the last tick's and this one's.
-        self._held: tuple[float, float, float] | None = None
-        self._held_next: tuple[float, float, float] | None = None
+        self._prev: list[tuple[float, float | None]] = []
+        # The run of ticks held off the prediction the same way, as of the last tick, and as it
+        # will be after this one.
+        self._held: _Held | None = None
+        self._held_next: _Held | None = None
         self._residuals: deque[float] = deque(maxlen=200)
         self._noise = 0.0
         self._fit_rms: deque[float] = deque(maxlen=300)  # residual of each tick's full fit
@@ -141,11 +179,13 @@ class BeltMotion:
             self._v.append(None)
             self._anchor = (t, 0.0)
         elif t > self._t[-1]:
+            self._held = self._held_next if self._open else self._held_through(self._t[-1])
+            self._held_next = None
             self._open = []
             self._rejected_closed += self._rejected_open
             self._rejected_open = 0
-            self._held, self._held_next = self._held_next, None
-            self._prev = (self._odo[-1], self._v[-1])
+            keep = len(self._held.ticks) if self._held is not None else 1
+            self._prev = list(zip(self._odo[-keep:], self._v[-keep:], strict=True))
             self._prior = self.speed_at((self._t[-1] + t) / 2)
             self._t.append(t)
             self._odo.append(self._extrapolate(t))
@@ -162,6 +202,19 @@ class BeltMotion:
             self._open += samples_cm_s
             self._measure()
 
+    def _held_through(self, t: float) -> _Held | None:
+        """The held run after a tick at t with no samples: it goes on (nothing contradicted
+        it), unless nothing has been measured for GUESS_S, when what the belt did is a guess.
+        (Dropped, a lone object's run of samples was lost each time it went unmatched for a
+        frame, and 0.73 s of true samples were refused on the hard-case clip.)"""
+        held = self._held
+        if held is None:
+            return None
+        last = max(tk for tk, m in held.ticks if m is not None)
+        if t - last >= self.GUESS_S:
+            return None
+        return replace(held, ticks=held.ticks + ((t, None),), last_sampled=False)
+
     def _tolerance(self, speed: float) -> float:
         # Scaled by the predicted (or the belt's nominal) speed, never by the samples: an
         # outlier would widen it for itself. The nominal keeps a drive's start from standstill
@@ -177,12 +230,14 @@ class BeltMotion:
         near = [x for x in s if abs(x - p) <= tol]  # as predicted
         moved = [x for x in s if abs(x - m) <= tol and abs(x - p) > tol]  # alike, otherwise
         held = self._held
-        use_held = False
+        use_held: str | None = None  # re-integrate at their samples: the held "run", or "last"
         if len(moved) >= 3 and len(moved) > 2 * len(near):
             # Most objects, several of them, moved alike and not as predicted: the belt did.
             # (Two are not enough: the two tracks of a touching pair jump together when their
-            # blobs merge or split.)
+            # blobs merge or split.) A run held off the same way before was the change's onset.
             v: float | None = statistics.fmean(moved)
+            if held is not None and (m - p) * held.deviation > 0:
+                use_held = "run"
         elif near and (len(moved) < 3 or len(near) >= len(moved)):
             v = statistics.fmean(near)
             # A sample is the difference of two positions. One position off in one frame (a
@@ -193,9 +248,11 @@ class BeltMotion:
             # opposite half was kept: on one object's noisy samples the odometer (and the
             # speed fit on it) ratcheted away from the belt, 13 cm in the 0.6 s gap after a
             # lone object jittering at the edge of the view.
-            use_held = held is not None and abs(held[1] + v - p) <= tol < abs(held[1])
-        elif held is not None and (m - p) * held[1] > 0 and (
-                abs(m) < abs(p) or self._t[-1] - held[2] >= self._fit_s):
+            if (held is not None and held.last_sampled
+                    and abs(held.deviation + v - p) <= tol < abs(held.deviation)):
+                use_held = "last"
+        elif held is not None and (m - p) * held.deviation > 0 and (
+                abs(m) < abs(p) or self._t[-1] - held.start >= self._fit_s):
             # Two ticks in a row off the prediction the same way, slower: the belt stopped or
             # slowed hard (a jostle, a merge or a split is a one-off jump). The held tick is
             # integrated at its sample. A drive does not jump faster (it ramps, within the
@@ -203,13 +260,18 @@ class BeltMotion:
             # belt; seen so for as long as a speed fit spans, the estimate is what is wrong (a
             # slowdown wrongly confirmed, a fit bent by noise), and without this the prediction
             # never came back: one object on the belt, and its samples were refused for good.
-            v, use_held = statistics.fmean(moved or s), True
+            # Confirmed, the whole run is integrated at its own samples (it was the belt):
+            # left as predicted, the 0.73 s refused on the hard-case clip had lost 17.5 cm.
+            v, use_held = statistics.fmean(moved or s), "run"
         else:
             v = None  # off the prediction, and not by most: wait for the next tick
         self._integrate(v, use_held)
         if v is None:
-            same_way = held is not None and (m - p) * held[1] > 0
-            self._held_next = (m, m - p, held[2] if held is not None and same_way else self._t[-1])
+            tick = ((self._t[-1], m),)
+            if held is not None and (m - p) * held.deviation > 0:
+                self._held_next = _Held(held.ticks + tick, m - p, True)
+            else:
+                self._held_next = _Held(tick, m - p, True)
             self._rejected_open = len(s)
             return
         self._held_next = None
@@ -223,24 +285,43 @@ class BeltMotion:
             # only slowdowns are confirmed, noise ratcheted the estimate towards zero.
             self._residuals.extend(abs(x - p) for x in s)
 
-    def _integrate(self, v: float | None, use_held: bool) -> None:
-        """Fix the last two knots: the previous one as it stood (or at the held sample, now
-        confirmed), the last one at v (or as predicted, v None)."""
+    def _integrate(self, v: float | None, use_held: str | None) -> None:
+        """Fix the knots before the last one as they stood, or re-integrated at their samples
+        now that they are confirmed (use_held: the held run's ticks, or the last one's), and
+        the last one at v (or as predicted, v None).
+
+        Re-integrating moves the odometer for the times of those ticks and every reading after
+        them: what was read from it before (a track's predicted position, a jet's planned
+        on-edge) was the best estimate then, and each reader reads it again on its next frame
+        (the schedule re-plans every tick; a pulse whose on-edge has passed is late, not fired
+        blind). A frame's time never changes."""
         n = len(self._t)
-        if n >= 2 and self._prev is not None:
-            self._odo[-2], self._v[-2] = self._prev
-            if use_held and n >= 3 and self._held is not None:
-                self._v[-2] = self._held[0]
-                self._odo[-2] = self._odo[-3] + self._held[0] * (self._t[-2] - self._t[-3])
+        k = len(self._prev)
+        if n >= k + 1:
+            for i, (odo, was) in enumerate(self._prev):
+                self._odo[n - 1 - k + i], self._v[n - 1 - k + i] = odo, was
+        held = self._held
+        redo = 0
+        if use_held is not None and held is not None and v is not None:
+            redo = 1 if use_held == "last" else len(held.ticks)
+            vel = held.velocities(v)[-redo:]
+            first = n - 1 - redo
+            if first >= 1:
+                for i in range(first, n - 1):
+                    self._v[i] = vel[i - first]
+                    self._odo[i] = self._odo[i - 1] + vel[i - first] * (self._t[i] - self._t[i - 1])
+            else:
+                redo = 0
         if v is None:
             return
         if n >= 2:
             self._v[-1] = v
             self._odo[-1] = self._odo[-2] + v * (self._t[-1] - self._t[-2])
         last = self.measured_t
-        if last is not None and n >= 2 and self._t[-2] - last >= self.GUESS_S:
+        base = n - 2 - redo  # the knot this tick's measured travel (with the run's) starts at
+        if last is not None and base >= 0 and self._t[base] - last >= self.GUESS_S:
             # the travel between the last measured tick and this tick's segment was a guess
-            self.guessed.append((self.odometer(last), self._odo[-2]))
+            self.guessed.append((self.odometer(last), self._odo[base]))
         self.measured_t = self._t[-1]
         self._anchor = (self._t[-1], self._odo[-1])
         self._fit(v)

@@ -273,3 +273,28 @@ def test_a_track_merged_into_a_neighbour_that_came_into_view_apart_is_no_piece_o
             frames.append([box(x, 240, 40, 40)] + ([box(x - 50, 240, 60, 40)] if f else []))
     _, finished, _, tr = run(frames, speed=37.5)
     assert len(finished) == 2 and all(s.same_as is None for s in finished)
+
+
+def test_a_touching_pair_cut_anew_is_no_speed_sample():
+    # Two 40 px objects touching along the belt at 15 px per frame (37.5 cm/s). From frame 4
+    # the splitter cuts the pair differently every other frame: a 10 px piece between them,
+    # the rear one's blob 30 px (its centre 5 px back, within the area test's factor). Each
+    # track's centre then moves by the change of cut, ±12.5 cm/s, not by the belt; on the
+    # hard-case clip such samples bent the speed to a stop that was not.
+    frames = []
+    for f in range(24):
+        x = 100 + 15 * f
+        front = box(x, 240, 40, 40)
+        if f >= 4 and f % 2:
+            frames.append([front, box(x - 45, 240, 30, 40), box(x - 25, 240, 10, 40)])
+        else:
+            frames.append([front, box(x - 40, 240, 40, 40)])
+    belt = BeltMotion(37.5)
+    geom = BeltFrame("+x", PPC, 640, 480)
+    tr = Tracker("anterior", TrackConfig(), geom, belt)
+    samples = []
+    for f, blobs in enumerate(frames):
+        up = tr.update(f, f / 30, blobs)
+        belt.advance(f / 30, up.speed_samples)
+        samples += up.speed_samples
+    assert len(samples) >= 6 and all(s == pytest.approx(37.5, abs=0.5) for s in samples)

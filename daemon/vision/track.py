@@ -48,6 +48,8 @@ class Track:
     # The track whose blob, in the frame before, held this one's first centre: it was born by a
     # split of that blob, not as an object of its own coming into view.
     born_in: int | None = None
+    # The tracks touching this one in the last frame it was seen in.
+    contacts: frozenset[int] = frozenset()
 
     @property
     def last(self) -> Observation:
@@ -159,7 +161,7 @@ class Tracker:
         coasting = self._merged(t, blobs, matched)
         taken = set()
         owner: list[Track | None] = [None] * len(blobs)
-        edge_samples: list[float] = []
+        sampled: list[tuple[Track, list[float], list[float]]] = []
         for track, j in matched:
             prev = track.last
             if track.id in coasting:
@@ -171,14 +173,10 @@ class Tracker:
             taken.add(j)
             owner[j] = track
             if not (obs.coasted or prev.coasted):
-                self._speed_sample(prev, obs, out.speed_samples, edge_samples)
-        if not out.speed_samples:
-            # An object cut by the edge of the view tells the speed by its own edge only: the
-            # box of a cut blob turns and grows as more of it shows (on the twin such samples
-            # scattered ten times wider than whole views, and ran fast by 7 %). So they count
-            # only in a frame with no whole view, where they are all there is (an object
-            # parked across the edge still tells of a stop).
-            out.speed_samples = edge_samples
+                whole: list[float] = []
+                edge: list[float] = []
+                self._speed_sample(prev, obs, whole, edge)
+                sampled.append((track, whole, edge))
         for track in self.active:
             if track.id in coasting and track.last.frame != frame:
                 track.obs.append(self._coasted(track, frame, t))
@@ -190,7 +188,28 @@ class Tracker:
             track.born_in = parent
             self.active.append(track)
             owner[j] = track
+        before = {track.id: track.contacts for track, _, _ in sampled}
         self._contacts(frame)
+        edge_samples: list[float] = []
+        for track, whole, edge in sampled:
+            if track.contacts != before[track.id]:
+                # A contact began or ended since its last frame, or a piece appeared or went
+                # inside its touching group: the blobs of the group were cut anew, and its
+                # centre moved by the change of cut, not by the belt (the area test above sees
+                # that only where one blob alone changed enough). On the hard-case clip a
+                # touching pair seen as two tracks and, every other frame, a piece between them
+                # gave samples of 38-50 and 80-90 cm/s on a belt at 65: the slow ones, within
+                # the tolerance, bent the speed to a stop that was not.
+                continue
+            out.speed_samples += whole
+            edge_samples += edge
+        if not out.speed_samples:
+            # An object cut by the edge of the view tells the speed by its own edge only: the
+            # box of a cut blob turns and grows as more of it shows (on the twin such samples
+            # scattered ten times wider than whole views, and ran fast by 7 %). So they count
+            # only in a frame with no whole view, where they are all there is (an object
+            # parked across the edge still tells of a stop).
+            out.speed_samples = edge_samples
         still = []
         for track in self.active:
             if track.obs[-1].frame != frame:
@@ -229,6 +248,7 @@ class Tracker:
     def _contacts(self, frame: int) -> None:
         """Which tracks seen in this frame touch, and which lie apart (boxes grown by 2 px)."""
         seen = [tr for tr in self.active if tr.last.frame == frame and not tr.last.coasted]
+        contacts: dict[int, set[int]] = {tr.id: set() for tr in seen}
         for i, a in enumerate(seen):
             ba = a.last.blob
             for b in seen[i + 1:]:
@@ -242,6 +262,10 @@ class Tracker:
                 else:
                     a.touched[b.id] = a.touched.get(b.id, 0) + 1
                     b.touched[a.id] = b.touched.get(a.id, 0) + 1
+                    contacts[a.id].add(b.id)
+                    contacts[b.id].add(a.id)
+        for tr in seen:
+            tr.contacts = frozenset(contacts[tr.id])
 
     # Finished tracks kept for the piece test: far more than can touch one object.
     FOOTPRINTS = 256

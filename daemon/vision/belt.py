@@ -98,9 +98,11 @@ class BeltMotion:
     Outliers (a jostled or picked object, a merge or a split moving a blob's centre): a sample
     counts when it lies within the tolerance of the prediction (the recent estimate carried on
     by its acceleration), or when most of the tick's samples agree with each other (the belt
-    changed: every object on it moved alike). A lone sample that disagrees is held for one
-    tick: if the next tick agrees with it the change was real and the held tick is integrated
-    at it; otherwise it is dropped. The tolerance is a share of the speed (`REL_TOL`) or a
+    changed: every object on it moved alike). A tick whose samples disagree is held
+    (integrated as predicted), and so are the ticks after it that are off the same way or
+    have no samples: once the run is confirmed as the belt (docs/clock.md), every tick of it
+    is integrated again at its own samples; a tick that agrees with the prediction ends it.
+    The tolerance is a share of the speed (`REL_TOL`) or a
     multiple of the measurement noise, estimated online from how the samples scatter about
     each tick's consensus (pixels, px/cm and fps all in it), whichever is larger.
 

@@ -296,3 +296,13 @@ def test_a_run_confirmed_as_the_belt_is_integrated_at_its_own_samples():
     lost = 2 * (65.0 - 40.0) / FPS  # the pair's two ticks, taken for the belt
     assert belt.odometer(89 / FPS) == pytest.approx(true[89] - lost, abs=0.05)
     assert belt.speed_cm_s == pytest.approx(65.0, abs=0.5)
+
+
+def test_a_stop_seen_first_by_one_object_then_by_all_is_integrated_from_its_onset():
+    # The only object whose sample closed the first tick of a stop was held (one is no
+    # consensus); in the next tick all three objects show it: the held tick was the stop's
+    # onset, and is integrated at its sample, not left as predicted (1.7 cm ahead).
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [0.0] * 10
+    true = _drive(belt, speeds, lambda k, v: [v] if k == 30 else [v, v, v])
+    assert belt.odometer(39 / FPS) == pytest.approx(true[39], abs=1e-6)

@@ -63,10 +63,6 @@ class _Held:
     def start(self) -> float:
         return self.ticks[0][0]
 
-    @property
-    def sample(self) -> float:
-        return next(m for _, m in reversed(self.ticks) if m is not None)
-
     def velocities(self, after: float) -> list[float]:
         """A velocity for each tick: its sample, and for a tick with none the samples around
         it interpolated in time (after: the confirming tick's velocity, the run's next)."""
@@ -102,9 +98,9 @@ class BeltMotion:
     (integrated as predicted), and so are the ticks after it that are off the same way or
     have no samples: once the run is confirmed as the belt (docs/clock.md), every tick of it
     is integrated again at its own samples; a tick that agrees with the prediction ends it.
-    The tolerance is a share of the speed (`REL_TOL`) or a
-    multiple of the measurement noise, estimated online from how the samples scatter about
-    each tick's consensus (pixels, px/cm and fps all in it), whichever is larger.
+    The tolerance is a share of the speed (`REL_TOL`) or a multiple of the measurement noise,
+    estimated online from how the samples scatter about each tick's consensus (pixels, px/cm
+    and fps all in it), whichever is larger.
 
     `speed_cm_s` and `accel_cm_s2` are a straight-line fit of the last ticks' velocities (over
     `fit_s`, at least three ticks) at the last measured tick. They extrapolate the odometer

@@ -320,3 +320,42 @@ def test_a_ramp_seen_only_by_cut_blobs_is_followed():
     # the prediction alone 15.7 cm off at 45 cm/s in 18 of them.)
     assert belt.odometer(t) - belt.odometer(t0) == pytest.approx(travel(t) - travel(t0), abs=7.0)
     assert belt.speed_cm_s == pytest.approx(40.0, abs=6.0)
+
+
+def test_a_lone_object_seen_every_other_frame_shows_a_stop():
+    # A lone object matched only every other frame as the belt stops: each sample held off the
+    # prediction (slower) was followed by a tick with none. A held run lost on such a tick was
+    # never confirmed, and the odometer ran on at 50 cm/s over a standing belt.
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [0.0] * 12
+    true = _drive(belt, speeds, lambda k, v: [v] if k < 30 or k % 2 == 0 else [])
+    assert belt.odometer(40 / FPS) == pytest.approx(true[40], abs=1e-6)
+    assert belt.speed_cm_s == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_run_confirmed_as_the_belt_is_integrated_at_its_own_samples():
+    # 65 cm/s seen by three objects; then the two tracks of a touching pair, alone in view, are
+    # slow twice (their blobs cut anew: two ticks off the prediction the same way, slower, are
+    # taken for a hard slowdown); then a lone object shows 65 again, faster than the falling
+    # prediction: held until off the same way for as long as the speed fit spans, then
+    # confirmed. Left as predicted, the held run had lost (65 - 40) x 0.3 s = 7.5 cm for good.
+    belt = BeltMotion(50.0)
+    pair = {60: [40.0, 40.0], 61: [40.0, 40.0]}
+
+    def samples(k: int, v: float) -> list[float]:
+        return pair.get(k, [v, v, v] if k < 60 else [v])
+
+    true = _drive(belt, [65.0] * 90, samples)
+    lost = 2 * (65.0 - 40.0) / FPS  # the pair's two ticks, taken for the belt
+    assert belt.odometer(89 / FPS) == pytest.approx(true[89] - lost, abs=0.05)
+    assert belt.speed_cm_s == pytest.approx(65.0, abs=0.5)
+
+
+def test_a_stop_seen_first_by_one_object_then_by_all_is_integrated_from_its_onset():
+    # The only object whose sample closed the first tick of a stop was held (one is no
+    # consensus); in the next tick all three objects show it: the held tick was the stop's
+    # onset, and is integrated at its sample, not left as predicted (1.7 cm ahead).
+    belt = BeltMotion(50.0)
+    speeds = [50.0] * 30 + [0.0] * 10
+    true = _drive(belt, speeds, lambda k, v: [v] if k == 30 else [v, v, v])
+    assert belt.odometer(39 / FPS) == pytest.approx(true[39], abs=1e-6)

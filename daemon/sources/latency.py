@@ -121,7 +121,7 @@ def _samples(edges: list[tuple[float, bool]], frames: list[tuple[float, float]],
              contrast: float) -> tuple[list[tuple[float, float]], int]:
     """(d, share changed) of each frame within half the shortest gap between edges of an
     edge, sorted by d; and how many edges had such frames."""
-    out = []
+    out: list[tuple[float, float]] = []
     reach = _reach(edges)
     seen = 0
     for t, on in edges:

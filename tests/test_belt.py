@@ -290,6 +290,26 @@ def test_a_coarse_sample_counts_as_the_prediction_unless_it_shows_a_stop():
     assert belt.speed_cm_s == pytest.approx(50.0, abs=0.01)
 
 
+def test_cut_blob_ticks_leave_the_samples_scatter_alone():
+    # Whole views scattering 1 cm/s, then a long stretch seen only by a cut blob: its samples,
+    # weighed against the prediction, are no measure of the belt's scatter. Counted as one,
+    # each lone one (at or near the prediction) pulled the scatter towards zero, and with it
+    # the steady line's give-way and the cut blobs' own weighting.
+    rng = random.Random(5)
+    belt = BeltMotion(50.0)
+    for k in range(60):
+        belt.advance(k / 15, [50.0 + rng.gauss(0, 1.0), 50.0 + rng.gauss(0, 1.0)])
+    before = None
+    for k in range(60, 260):
+        t = k / 15
+        coarse = belt.coarse_sample(t, 50.0 + rng.gauss(0, 0.3))
+        belt.advance(t, [] if coarse is None else [coarse])
+        # (a tick's scatter is of the samples before it: the first one here has them all)
+        before = belt.scatter_cm_s if before is None else before
+    assert before is not None and 0.6 < before < 1.5
+    assert belt.scatter_cm_s == pytest.approx(before, rel=0.01)
+
+
 def test_a_ramp_seen_only_by_cut_blobs_is_followed():
     # Whole views every other tick (positions in whole pixels at 6 px/cm, as the twin's), cut
     # blobs (scatter 4 cm/s more) between them; the belt begins

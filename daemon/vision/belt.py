@@ -171,6 +171,11 @@ class BeltMotion:
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
 
     @property
+    def scatter_cm_s(self) -> float:
+        """The speed samples' scatter about the belt (a robust sigma), 0 until 10 are known."""
+        return self._noise if len(self._residuals) >= 10 else 0.0
+
+    @property
     def rejected(self) -> int:
         """Samples left out as outliers so far."""
         return self._rejected_closed + self._rejected_open
@@ -303,7 +308,12 @@ class BeltMotion:
             return
         self._held_next = None
         self._rejected_open = sum(1 for x in s if abs(x - v) > tol)
-        if len(s) >= 2:
+        if self._coarse_t == self._t[-1]:
+            # Cut-blob samples, already weighed against the prediction (coarse_sample): their
+            # distance from it is not the belt's scatter, and a lone one at the prediction
+            # would pull the noise towards zero.
+            pass
+        elif len(s) >= 2:
             self._residuals.extend(abs(x - v) for x in s)
         else:
             # One object in view has no consensus to scatter about: its innovation (sample

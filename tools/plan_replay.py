@@ -184,7 +184,8 @@ def main() -> None:
     p.add_argument("paths", type=Path, nargs="+")
     p.add_argument("--worst", type=int, default=0)
     p.add_argument("--raw-cut-samples", action="store_true",
-                   help="cut blobs' samples at their value, as before BeltMotion.coarse_sample")
+                   help="cut blobs' samples at their value, as before BeltMotion.coarse_sample "
+                   "(only for recordings made before it: later ones hold them weighed)")
     a = ap.parse_args()
     if a.cmd == "record":
         record(a.out, a.minutes, a.seed, a.speed_changes)

@@ -43,6 +43,16 @@ def _body(img: np.ndarray, shape: np.ndarray, depth: np.ndarray, colour) -> np.n
     return np.clip(img * (1 - a) + paint * a, 0, 255).astype(np.uint8)
 
 
+def shadow(img: np.ndarray, cx: float, cy: float, r: float, dx: float, dy: float,
+           opacity: float = 0.35, soft: float = 4.0) -> np.ndarray:
+    """The belt darkened where a body at (cx, cy) of radius r casts its soft shadow, offset by
+    (dx, dy): draw it before the body."""
+    cover = np.zeros(img.shape[:2], np.float32)
+    cv2.circle(cover, (int(round(cx + dx)), int(round(cy + dy))), int(round(r)), 1.0, -1)
+    cover = cv2.GaussianBlur(cover, (0, 0), soft)
+    return np.clip(img * (1 - opacity * cover[..., None]), 0, 255).astype(np.uint8)
+
+
 def ellipse(img, cx, cy, a, b, angle, colour=(0, 200, 200)) -> np.ndarray:
     out = img.copy()
     cv2.ellipse(out, ((cx, cy), (2 * a, 2 * b), angle), colour, -1, cv2.LINE_AA)

@@ -7,7 +7,8 @@ import pytest
 from daemon.config import DetectConfig
 from daemon.vision.detect import Detector
 from daemon.vision.exposure import ExposureGain
-from tests.synth import belt, disc, ellipse
+from daemon.vision.shadow import ShadowSide
+from tests.synth import belt, disc, ellipse, shadow
 
 PPC = 12.0
 
@@ -159,12 +160,22 @@ def test_a_piece_of_a_band_across_the_belt_is_not_an_object_but_a_disc_on_the_be
     assert not det._in_band(seen[100:141, 230:271], 230, 100)
 
 
+def _taught_shadow_side(det: Detector, bg: np.ndarray, n: int = 40) -> None:
+    # Shaded bodies, each casting its shadow down and right: the camera learns that side.
+    for i in range(n):
+        cx = 150 + 8 * (i % 10)
+        det.detect(disc(shadow(bg, cx, 240, 40, 10, 10), cx, 240, 40, shaded=True), learn=False)
+    assert det.shadow_side.towards_light() is not None
+
+
 def test_flat_paint_is_not_an_object_but_a_shaded_body_of_its_colour_is():
-    # A painted dot on the belt is lit exactly as the belt around it is; a fruit of the same
-    # size and colour is a 3D body, darker towards its rim. Only the body is an object.
+    # A painted dot on the belt is lit exactly as the belt around it is and casts no shadow; a
+    # fruit of the same size and colour is a 3D body, darker towards its rim. Only the body is
+    # an object.
     det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
+    _taught_shadow_side(det, bg)
     frame = disc(disc(bg, 200, 240, 40), 450, 240, 40, shaded=True)
     blobs = det.detect(frame, learn=False)
     assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
@@ -172,6 +183,63 @@ def test_flat_paint_is_not_an_object_but_a_shaded_body_of_its_colour_is():
     # Paint at the view's border is not judged: an object coming into view may show too little.
     (edge,) = det.detect(disc(bg, 10, 240, 40), learn=False)
     assert edge.clipped
+
+
+def test_a_flat_lit_body_is_kept_by_its_shadow_on_the_side_where_bodies_cast_theirs():
+    # Under light from straight above a body can be lit as flat as paint, but it still darkens
+    # the belt beside it on the side away from the light. A flat disc with such a shadow is kept;
+    # the same disc with its "shadow" on the lit side (a darker stain beside a mark) is not.
+    det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg)
+    _taught_shadow_side(det, bg)
+    frame = disc(shadow(bg, 450, 240, 40, 10, 10), 450, 240, 40)
+    frame = disc(shadow(frame, 200, 240, 40, -10, -10), 200, 240, 40)
+    blobs = det.detect(frame, learn=False)
+    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
+    assert (det.stats.flat, det.stats.flat_kept) == (1, 1)
+
+
+def test_worn_dark_paint_is_not_an_object_but_a_dark_body_is():
+    # Worn paint is not lit flat (its lightness runs from one side to the other), but paint
+    # darker than the belt never darkens towards its rim; a body of the same colour does.
+    det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg)
+    _taught_shadow_side(det, bg)
+    frame = disc(bg, 450, 240, 40, shaded=True)
+    yy, xx = np.mgrid[:480, :640]
+    worn = np.clip(1.0 + 0.4 * (xx - 200) / 40, 0.6, 1.4)[..., None]
+    paint = disc(np.zeros_like(bg), 200, 240, 40).astype(np.float32) * worn
+    dot = (xx - 200) ** 2 + (yy - 240) ** 2 <= 40**2
+    frame[dot] = np.clip(paint[dot], 0, 255).astype(np.uint8)
+    blobs = det.detect(frame, learn=False)
+    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
+    assert det.stats.flat == 1
+
+
+def test_a_flat_blob_is_kept_while_the_shadow_side_is_not_known():
+    # Before any shaded body has shown which side shadows fall on, flat says nothing alone.
+    det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg)
+    assert len(det.detect(disc(bg, 200, 240, 40), learn=False)) == 1
+    assert (det.stats.flat, det.stats.flat_kept) == (0, 1)
+
+
+def test_the_shadow_side_is_what_bodies_agree_on_not_the_belts_mottling():
+    rng = np.random.default_rng(3)
+    side = ShadowSide()
+    for _ in range(500):  # leans of marks and mottling: any way
+        side.learn(rng.normal(0.0, 0.1, 2))
+    assert side.towards_light() is None
+    assert side.shadowed(np.array([0.1, 0.0])) is None
+    for _ in range(200):  # bodies lit from +x, shadows towards -x, noisy as the belt
+        side.learn(np.array([0.05, 0.0]) + rng.normal(0.0, 0.1, 2))
+    light = side.towards_light()
+    assert light is not None and light[0] > 0.9
+    assert side.shadowed(np.array([0.03, 0.01])) is True
+    assert side.shadowed(np.array([-0.03, 0.01])) is False
 
 
 def test_the_flat_test_is_off_by_default():

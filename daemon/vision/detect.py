@@ -14,6 +14,7 @@ import numpy as np
 from daemon.config import DetectConfig, Point
 from daemon.vision.belt_model import BeltModel
 from daemon.vision.exposure import ExposureGain
+from daemon.vision.shadow import RING_CM, ShadowSide, ring_lean
 from daemon.vision.split import split_blob
 
 # An object stands out of the belt by this much, in the median over its blob: in BGR distance
@@ -35,10 +36,27 @@ BAND_MIN_REST = 0.25
 SHADING_INSET = 2.0
 SHADING_SMOOTH = 1.5
 SHADING_MIN_PIXELS = 12
+# A blob this many times min_shading or more is shaded beyond doubt: a body, whose shadow side
+# teaches the camera's ShadowSide (daemon/vision/shadow.py).
+SHADED_BODY = 2.0
+# A body darkens towards its rim in some direction: the least curvature of its fitted lightness
+# (per its own light, over its inscribed radius) is below minus this, a darkening of 2.5 % at one
+# radius from its centre, far less than Lambert's third at a quarter turn but above the fit's
+# noise. Paint darker than the belt bends the other way only (its outline blends with the belt).
+BODY_CURVATURE = 0.05
 # A region MOG2 calls foreground or shadow is a faint body when at least this share of it is
 # certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
 # beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.
 FAINT_CERTAIN_SHARE = 0.15
+
+
+@dataclass(frozen=True)
+class Shading:
+    """A blob's lightness over the belt's, as fitted by a smooth (quadratic) surface."""
+
+    spread: float  # the fit's standard deviation over its mean
+    least_curvature: float  # the smaller eigenvalue of its Hessian, per mean, per radius squared
+    lightness: float  # its mean: < 1 darker than the belt there
 
 
 @dataclass(frozen=True)
@@ -90,6 +108,7 @@ class DetectStats:
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
     bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
     flat: int = 0  # blobs dropped as lit exactly as the belt is (paint, seams), no 3D body
+    flat_kept: int = 0  # blobs lit flat but kept: the belt beside them is darker on the shadow side
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
@@ -141,6 +160,8 @@ class Detector:
         self._grid_roi = self.belt.coarse(self.roi_mask) > 0
         self._belt_width = int(self._grid_roi.sum(axis=self._across).max())  # grid pixels
         self._spread: np.ndarray = self._dist
+        self.shadow_side = ShadowSide()
+        self._ring_px = RING_CM * px_per_cm * self._sx
         self.stats = DetectStats()
 
     def _roi_mask(self, roi: tuple[Point, ...] | None) -> np.ndarray:
@@ -281,16 +302,16 @@ class Detector:
         power = float(own @ own)
         return float(rest @ own) / power if power > 0 else 0.0
 
-    def _shading(self, piece: np.ndarray, x: int, y: int, small: np.ndarray) -> float:
-        """How much a blob's light varies across it, relative to the belt's light there: the
-        spread of a smooth (quadratic) surface fitted to its lightness over the belt model's,
-        as a share of their mean. A 3D body turns its surface from the light towards its rim
-        (Lambert: a quarter turn away loses a third of the light), so produce is shaded; paint,
-        a seam or a stain lies flat on the belt and is lit exactly as the belt is, whatever the
-        light, the vignetting or the belt's colour. Its grain and worn patches are not a smooth
-        surface and hardly move the fit. inf where the blob has too little inside to tell."""
+    def _shading(self, piece: np.ndarray, x: int, y: int, small: np.ndarray) -> Shading | None:
+        """How a blob's light varies across it, relative to the belt's light there: a smooth
+        (quadratic) surface fitted to its lightness over the belt model's. A 3D body turns its
+        surface from the light towards its rim (Lambert: a quarter turn away loses a third of the
+        light), so produce is shaded; paint, a seam or a stain lies flat on the belt and is lit
+        exactly as the belt is, whatever the light, the vignetting or the belt's colour. Its grain
+        and worn patches are not a smooth surface and hardly move the fit. None where the blob
+        has too little inside to tell."""
         if self.belt.mean is None:
-            return math.inf
+            return None
         h, w = piece.shape
         pad = math.ceil(3 * SHADING_SMOOTH)
         sh, sw = small.shape[:2]
@@ -303,7 +324,7 @@ class Detector:
         )[1:-1, 1:-1]
         ys, xs = np.nonzero(depth >= SHADING_INSET)
         if len(ys) < SHADING_MIN_PIXELS:
-            return math.inf
+            return None
         grey = cv2.cvtColor(small[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
         # The belt's mean on the detector's pixels (its grid is every other pixel).
         gy = np.minimum(np.arange(y0, y1) // 2, self.belt.shape[0] - 1)
@@ -312,13 +333,51 @@ class Detector:
         smooth = (0, 0)
         ratio = (cv2.GaussianBlur(grey, smooth, SHADING_SMOOTH)[ys, xs]
                  / np.maximum(cv2.GaussianBlur(belt, smooth, SHADING_SMOOTH)[ys, xs], 4.0))
+        # Coordinates in units of the blob's inscribed radius, so curvature is per blob size.
         scale = max(1.0, float(depth.max()))
         u = (xs - xs.mean()) / scale
         v = (ys - ys.mean()) / scale
         terms = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], axis=1)
         coef, *_ = np.linalg.lstsq(terms, ratio, rcond=None)
         fit = terms @ coef
-        return float(np.std(fit) / max(float(np.mean(fit)), 1e-3))
+        mean = max(float(np.mean(fit)), 1e-3)
+        hessian = np.array([[2 * coef[3], coef[5]], [coef[5], 2 * coef[4]]]) / mean
+        return Shading(spread=float(np.std(fit)) / mean,
+                       least_curvature=float(np.linalg.eigvalsh(hessian)[0]), lightness=mean)
+
+    def _flat(self, piece: np.ndarray, x: int, y: int, small: np.ndarray,
+              mask: np.ndarray) -> bool:
+        """Whether a blob is paint (min_shading on): it shows no sign of a body standing on the
+        belt. A body darkens towards its rim in some direction (across a cylinder, all round a
+        cap); paint is lit flat (its shading's spread below min_shading), and paint darker than
+        the belt can only lighten towards its outline, where it blends with the belt. Produce lit
+        from straight above or all round can be as flat as paint, but it still takes light from
+        the belt beside it: so a blob with a shadow on the side where this camera's bodies cast
+        theirs is a body. A blob shaded beyond doubt teaches that side; while it is not known, a
+        flat blob is kept (losing produce silently is worse than keeping a mark). Not judged at
+        the view's border (an object coming into view shows too little)."""
+        if self._at_border(piece, x, y):
+            return False
+        shading = self._shading(piece, x, y, small)
+        if shading is None:
+            return False
+        flat = shading.spread < self.cfg.min_shading
+        unbent = shading.lightness < 1.0 and shading.least_curvature > -BODY_CURVATURE
+        body = not unbent and shading.spread >= SHADED_BODY * self.cfg.min_shading
+        if not (flat or unbent or body):
+            return False  # shaded, but not beyond doubt: no lesson, no verdict
+        assert self.belt.mean is not None  # _shading gave a verdict
+        free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)
+        lean = ring_lean(piece, x, y, small, free, self.belt.mean, self._ring_px)
+        if lean is None:
+            return False
+        if body:
+            self.shadow_side.learn(lean)
+            return False
+        if self.shadow_side.shadowed(lean) is False:
+            return True
+        self.stats.flat_kept += 1
+        return False
 
     def _thin(self, piece: np.ndarray) -> bool:
         """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
@@ -350,8 +409,7 @@ class Detector:
             if ready and self._in_band(piece, x, y):
                 self.stats.bands += 1
                 continue
-            if (ready and self.cfg.min_shading > 0 and not self._at_border(piece, x, y)
-                    and self._shading(piece, x, y, small) < self.cfg.min_shading):
+            if ready and self.cfg.min_shading > 0 and self._flat(piece, x, y, small, mask):
                 self.stats.flat += 1
                 continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):

@@ -40,10 +40,11 @@ SHADING_MIN_PIXELS = 12
 # teaches the camera's ShadowSide (daemon/vision/shadow.py).
 SHADED_BODY = 2.0
 # A body darkens towards its rim in some direction: the least curvature of its fitted lightness
-# (per its own light, over its inscribed radius) is below minus this, a darkening of 2.5 % at one
-# radius from its centre, far less than Lambert's third at a quarter turn but above the fit's
-# noise. Paint darker than the belt bends the other way only (its outline blends with the belt).
-BODY_CURVATURE = 0.05
+# (per its own light, over its inscribed radius) is negative. Paint darker than the belt bends the
+# other way only (its outline blends with the lighter belt). No margin: a dark body's relative
+# shading can be slight (a plum on a purple belt measures -0.02 to -0.10), and losing produce
+# silently is worse than keeping a mark.
+BODY_CURVATURE = 0.0
 # A region MOG2 calls foreground or shadow is a faint body when at least this share of it is
 # certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
 # beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.

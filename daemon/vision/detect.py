@@ -14,6 +14,7 @@ import numpy as np
 from daemon.config import DetectConfig, Point
 from daemon.vision.belt_model import BeltModel
 from daemon.vision.exposure import ExposureGain
+from daemon.vision.shading import fit_shading
 from daemon.vision.shadow import RING_CM, ShadowSide, ring_lean
 from daemon.vision.split import split_blob
 
@@ -29,13 +30,6 @@ MIN_CONTRAST_SPREADS = 3.0
 BAND_SHARE = 0.5
 # The rest of the line must be this share of the belt's width at least, or it says nothing.
 BAND_MIN_REST = 0.25
-# The shading test ([detect] min_shading) looks at a blob's inside only, this many detector
-# pixels in from its outline (the outline blends with the belt), smoothed over about as much
-# (the smooth fit should follow light, not grain, stains or noise), and judges nothing with
-# fewer inner pixels than this (too few to fit a surface of six terms).
-SHADING_INSET = 2.0
-SHADING_SMOOTH = 1.5
-SHADING_MIN_PIXELS = 12
 # A blob this many times min_shading or more is shaded beyond doubt: a body, whose shadow side
 # teaches the camera's ShadowSide (daemon/vision/shadow.py).
 SHADED_BODY = 2.0
@@ -49,15 +43,6 @@ BODY_CURVATURE = 0.0
 # certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
 # beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.
 FAINT_CERTAIN_SHARE = 0.15
-
-
-@dataclass(frozen=True)
-class Shading:
-    """A blob's lightness over the belt's, as fitted by a smooth (quadratic) surface."""
-
-    spread: float  # the fit's standard deviation over its mean
-    least_curvature: float  # the smaller eigenvalue of its Hessian, per mean, per radius squared
-    lightness: float  # its mean: < 1 darker than the belt there
 
 
 @dataclass(frozen=True)
@@ -303,49 +288,6 @@ class Detector:
         power = float(own @ own)
         return float(rest @ own) / power if power > 0 else 0.0
 
-    def _shading(self, piece: np.ndarray, x: int, y: int, small: np.ndarray) -> Shading | None:
-        """How a blob's light varies across it, relative to the belt's light there: a smooth
-        (quadratic) surface fitted to its lightness over the belt model's. A 3D body turns its
-        surface from the light towards its rim (Lambert: a quarter turn away loses a third of the
-        light), so produce is shaded; paint, a seam or a stain lies flat on the belt and is lit
-        exactly as the belt is, whatever the light, the vignetting or the belt's colour. Its grain
-        and worn patches are not a smooth surface and hardly move the fit. None where the blob
-        has too little inside to tell."""
-        if self.belt.mean is None:
-            return None
-        h, w = piece.shape
-        pad = math.ceil(3 * SHADING_SMOOTH)
-        sh, sw = small.shape[:2]
-        x0, y0 = max(0, x - pad), max(0, y - pad)
-        x1, y1 = min(sw, x + w + pad), min(sh, y + h + pad)
-        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        inside[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = piece
-        depth = cv2.distanceTransform(
-            cv2.copyMakeBorder(inside, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0), cv2.DIST_L2, 3
-        )[1:-1, 1:-1]
-        ys, xs = np.nonzero(depth >= SHADING_INSET)
-        if len(ys) < SHADING_MIN_PIXELS:
-            return None
-        grey = cv2.cvtColor(small[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
-        # The belt's mean on the detector's pixels (its grid is every other pixel).
-        gy = np.minimum(np.arange(y0, y1) // 2, self.belt.shape[0] - 1)
-        gx = np.minimum(np.arange(x0, x1) // 2, self.belt.shape[1] - 1)
-        belt = cv2.cvtColor(self.belt.mean[np.ix_(gy, gx)], cv2.COLOR_BGR2GRAY)
-        smooth = (0, 0)
-        ratio = (cv2.GaussianBlur(grey, smooth, SHADING_SMOOTH)[ys, xs]
-                 / np.maximum(cv2.GaussianBlur(belt, smooth, SHADING_SMOOTH)[ys, xs], 4.0))
-        # Coordinates in units of the blob's inscribed radius, so curvature is per blob size.
-        scale = max(1.0, float(depth.max()))
-        u = (xs - xs.mean()) / scale
-        v = (ys - ys.mean()) / scale
-        terms = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], axis=1)
-        coef, *_ = np.linalg.lstsq(terms, ratio, rcond=None)
-        fit = terms @ coef
-        mean = max(float(np.mean(fit)), 1e-3)
-        hessian = np.array([[2 * coef[3], coef[5]], [coef[5], 2 * coef[4]]]) / mean
-        return Shading(spread=float(np.std(fit)) / mean,
-                       least_curvature=float(np.linalg.eigvalsh(hessian)[0]), lightness=mean)
-
     def _flat(self, piece: np.ndarray, x: int, y: int, small: np.ndarray,
               mask: np.ndarray) -> bool:
         """Whether a blob is paint (min_shading on): it shows no sign of a body standing on the
@@ -359,7 +301,8 @@ class Detector:
         the view's border (an object coming into view shows too little)."""
         if self._at_border(piece, x, y):
             return False
-        shading = self._shading(piece, x, y, small)
+        shading = None if self.belt.mean is None else fit_shading(piece, x, y, small,
+                                                                       self.belt.mean)
         if shading is None:
             return False
         flat = shading.spread < self.cfg.min_shading

@@ -59,12 +59,13 @@ class DetectConfig:
     # sees only the rim of a dark object on a belt of its colour, the rim is thin too, and on
     # our tuning looks it lost more objects than it removed marks (docs/detection.md).
     drop_thin: bool = False
-    # A blob lit as the belt is lit (its lightness over the belt's, fitted by a smooth surface,
-    # varies across it by less than this share) is paint or a seam, not a 3D body. Off (0) by
-    # default: under overhead light with little relief produce is that flat too (a cucumber at
-    # 0.010-0.019 on one tuning look); 0.02 removed seams and paint elsewhere (docs/detection.md,
-    # "Flat as paint").
-    min_shading: float = 0.0
+    # A blob that shows no sign of a body is paint or a seam: lit as the belt is lit (its
+    # lightness over the belt's, fitted by a smooth surface, varies by less than this share), or
+    # darker than the belt and nowhere darker towards its rim, and no shadow beside it on the
+    # side this camera's bodies cast theirs (learned from clearly shaded blobs). The shadow keeps
+    # produce lit flat from above (docs/detection.md, "A body takes light from the belt beside
+    # it"). 0 turns the test off.
+    min_shading: float = 0.02
     # MOG2 reads a body darker than the belt at the belt's hue (a plum on a purple belt) as
     # certain foreground and shadow interleaved, with no solid certain part: such a region is a
     # candidate body, judged by the usual tests. Off by default: on a marked light belt it takes

@@ -242,10 +242,10 @@ def test_the_shadow_side_is_what_bodies_agree_on_not_the_belts_mottling():
     assert side.shadowed(np.array([-0.03, 0.01])) is False
 
 
-def test_the_flat_test_is_off_by_default():
-    # Under diffuse or overhead light with little relief, produce can be shaded as little as
-    # paint (docs/detection.md): off, a flat disc is an object like any other.
-    det = Detector(DetectConfig(), (640, 480), None, PPC)
+def test_the_flat_test_is_on_by_default_and_zero_turns_it_off():
+    # On by default (a flat blob with no shadow is paint); min_shading = 0 keeps every flat disc.
+    assert DetectConfig().min_shading == 0.02
+    det = Detector(replace(DetectConfig(), min_shading=0.0), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)
     assert len(det.detect(disc(bg, 200, 240, 40), learn=False)) == 1

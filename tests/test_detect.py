@@ -200,24 +200,6 @@ def test_a_flat_lit_body_is_kept_by_its_shadow_on_the_side_where_bodies_cast_the
     assert (det.stats.flat, det.stats.flat_kept) == (1, 1)
 
 
-def test_worn_dark_paint_is_not_an_object_but_a_dark_body_is():
-    # Worn paint is not lit flat (its lightness runs from one side to the other), but paint
-    # darker than the belt never darkens towards its rim; a body of the same colour does.
-    det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)
-    bg = belt()
-    warm(det, bg)
-    _taught_shadow_side(det, bg)
-    frame = disc(bg, 450, 240, 40, shaded=True)
-    yy, xx = np.mgrid[:480, :640]
-    worn = np.clip(1.0 + 0.4 * (xx - 200) / 40, 0.6, 1.4)[..., None]
-    paint = disc(np.zeros_like(bg), 200, 240, 40).astype(np.float32) * worn
-    dot = (xx - 200) ** 2 + (yy - 240) ** 2 <= 40**2
-    frame[dot] = np.clip(paint[dot], 0, 255).astype(np.uint8)
-    blobs = det.detect(frame, learn=False)
-    assert [(round(b.cx), round(b.cy)) for b in blobs] == [(450, 240)]
-    assert det.stats.flat == 1
-
-
 def test_a_flat_blob_is_kept_while_the_shadow_side_is_not_known():
     # Before any shaded body has shown which side shadows fall on, flat says nothing alone.
     det = Detector(replace(DetectConfig(), min_shading=0.02), (640, 480), None, PPC)

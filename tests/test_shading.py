@@ -30,12 +30,11 @@ def test_the_real_blobs_are_there_dark_and_light():
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_real_produce_is_shaded_and_darkens_towards_its_rim(name):
+def test_real_produce_is_shaded_beyond_doubt(name):
     piece, x, y, image, belt, _ = _blob(name)
     shading = fit_shading(piece, x, y, image, belt)
     assert shading is not None
     assert shading.spread >= 0.02 * 2  # shaded beyond doubt: it teaches the shadow side
-    assert shading.least_curvature < 0.0  # never "unbent" paint, dark or light
 
 
 def test_real_shadows_fall_on_one_side():

@@ -33,12 +33,6 @@ BAND_MIN_REST = 0.25
 # A blob this many times min_shading or more is shaded beyond doubt: a body, whose shadow side
 # teaches the camera's ShadowSide (daemon/vision/shadow.py).
 SHADED_BODY = 2.0
-# A body darkens towards its rim in some direction: the least curvature of its fitted lightness
-# (per its own light, over its inscribed radius) is negative. Paint darker than the belt bends the
-# other way only (its outline blends with the lighter belt). No margin: a dark body's relative
-# shading can be slight (a plum on a purple belt measures -0.02 to -0.10), and losing produce
-# silently is worse than keeping a mark.
-BODY_CURVATURE = 0.0
 # A region MOG2 calls foreground or shadow is a faint body when at least this share of it is
 # certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
 # beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.
@@ -291,9 +285,8 @@ class Detector:
     def _flat(self, piece: np.ndarray, x: int, y: int, small: np.ndarray,
               mask: np.ndarray) -> bool:
         """Whether a blob is paint (min_shading on): it shows no sign of a body standing on the
-        belt. A body darkens towards its rim in some direction (across a cylinder, all round a
-        cap); paint is lit flat (its shading's spread below min_shading), and paint darker than
-        the belt can only lighten towards its outline, where it blends with the belt. Produce lit
+        belt. A body turns from the light towards its rim; paint is lit flat (its shading's
+        spread below min_shading). Produce lit
         from straight above or all round can be as flat as paint, but it still takes light from
         the belt beside it: so a blob with a shadow on the side where this camera's bodies cast
         theirs is a body. A blob shaded beyond doubt teaches that side; while it is not known, a
@@ -305,10 +298,11 @@ class Detector:
                                                                        self.belt.mean)
         if shading is None:
             return False
+        # Curvature (paint darker than the belt never darker towards its rim) was measured and
+        # is not used: thin dark cylinders (cucumbers) measure as unbent (docs/detection.md).
         flat = shading.spread < self.cfg.min_shading
-        unbent = shading.lightness < 1.0 and shading.least_curvature > -BODY_CURVATURE
-        body = not unbent and shading.spread >= SHADED_BODY * self.cfg.min_shading
-        if not (flat or unbent or body):
+        body = shading.spread >= SHADED_BODY * self.cfg.min_shading
+        if not (flat or body):
             return False  # shaded, but not beyond doubt: no lesson, no verdict
         assert self.belt.mean is not None  # _shading gave a verdict
         free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)

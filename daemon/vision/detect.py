@@ -141,6 +141,7 @@ class Detector:
         self._belt_width = int(self._grid_roi.sum(axis=self._across).max())  # grid pixels
         self._spread: np.ndarray = self._dist
         self.shadow_side = ShadowSide()
+        self._free: np.ndarray | None = None  # this frame's belt pixels, for the shadow ring
         self._ring_px = RING_CM * px_per_cm * self._sx
         self.stats = DetectStats()
 
@@ -185,6 +186,7 @@ class Detector:
             self._spread = self.belt.spread()
         self._frame = (coarse, mask) if ready else None
         self._diff = self._grid_fg = self._line_sums = None
+        self._free = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
@@ -305,8 +307,9 @@ class Detector:
         if not (flat or body):
             return False  # shaded, but not beyond doubt: no lesson, no verdict
         assert self.belt.mean is not None  # _shading gave a verdict
-        free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)
-        lean = ring_lean(piece, x, y, small, free, self.belt.mean, self._ring_px)
+        if self._free is None:  # once per frame, when a blob first gets this far
+            self._free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)
+        lean = ring_lean(piece, x, y, small, self._free, self.belt.mean, self._ring_px)
         if lean is None:
             return False
         if body:

@@ -60,12 +60,12 @@ class DetectConfig:
     # our tuning looks it lost more objects than it removed marks (docs/detection.md).
     drop_thin: bool = False
     # A blob that shows no sign of a body is paint or a seam: lit as the belt is lit (its
-    # lightness over the belt's, fitted by a smooth surface, varies by less than this share), or
-    # darker than the belt and nowhere darker towards its rim, and no shadow beside it on the
-    # side this camera's bodies cast theirs (learned from clearly shaded blobs). The shadow keeps
-    # produce lit flat from above (docs/detection.md, "A body takes light from the belt beside
-    # it"). 0 turns the test off.
-    min_shading: float = 0.02
+    # lightness over the belt's, fitted by a smooth surface, varies by less than this share)
+    # with no shadow beside it on the side this camera's bodies cast theirs (learned from
+    # clearly shaded blobs; the shadow keeps produce lit flat from above). Off (0) by default:
+    # it costs 10-30 % of detection time, above the replay budget; 0.02 is the measured setting
+    # (docs/detection.md, "A body takes light from the belt beside it").
+    min_shading: float = 0.0
     # MOG2 reads a body darker than the belt at the belt's hue (a plum on a purple belt) as
     # certain foreground and shadow interleaved, with no solid certain part: such a region is a
     # candidate body, judged by the usual tests. Off by default: on a marked light belt it takes

@@ -224,9 +224,9 @@ def test_the_shadow_side_is_what_bodies_agree_on_not_the_belts_mottling():
     assert side.shadowed(np.array([-0.03, 0.01])) is False
 
 
-def test_the_flat_test_is_on_by_default_and_zero_turns_it_off():
-    # On by default (a flat blob with no shadow is paint); min_shading = 0 keeps every flat disc.
-    assert DetectConfig().min_shading == 0.02
+def test_the_flat_test_is_off_by_default():
+    # Off by default (its cost, docs/detection.md): min_shading = 0 keeps every flat disc.
+    assert DetectConfig().min_shading == 0.0
     det = Detector(replace(DetectConfig(), min_shading=0.0), (640, 480), None, PPC)
     bg = belt()
     warm(det, bg)

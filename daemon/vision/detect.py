@@ -14,6 +14,8 @@ import numpy as np
 from daemon.config import DetectConfig, Point
 from daemon.vision.belt_model import BeltModel
 from daemon.vision.exposure import ExposureGain
+from daemon.vision.shading import fit_shading
+from daemon.vision.shadow import RING_CM, ShadowSide, ring_lean
 from daemon.vision.split import split_blob
 
 # An object stands out of the belt by this much, in the median over its blob: in BGR distance
@@ -28,13 +30,9 @@ MIN_CONTRAST_SPREADS = 3.0
 BAND_SHARE = 0.5
 # The rest of the line must be this share of the belt's width at least, or it says nothing.
 BAND_MIN_REST = 0.25
-# The shading test ([detect] min_shading) looks at a blob's inside only, this many detector
-# pixels in from its outline (the outline blends with the belt), smoothed over about as much
-# (the smooth fit should follow light, not grain, stains or noise), and judges nothing with
-# fewer inner pixels than this (too few to fit a surface of six terms).
-SHADING_INSET = 2.0
-SHADING_SMOOTH = 1.5
-SHADING_MIN_PIXELS = 12
+# A blob this many times min_shading or more is shaded beyond doubt: a body, whose shadow side
+# teaches the camera's ShadowSide (daemon/vision/shadow.py).
+SHADED_BODY = 2.0
 # A region MOG2 calls foreground or shadow is a faint body when at least this share of it is
 # certain foreground, scattered (no blob's worth of it survives cleaning): a cast shadow lies
 # beside a solid body, and a stain of the belt's hue is read as shadow nearly throughout.
@@ -90,6 +88,7 @@ class DetectStats:
     thin: int = 0  # blobs dropped as thinner than any produce (painted lines, seam edges)
     bands: int = 0  # blobs dropped as pieces of a band across the belt (splices, stripes)
     flat: int = 0  # blobs dropped as lit exactly as the belt is (paint, seams), no 3D body
+    flat_kept: int = 0  # blobs lit flat but kept: the belt beside them is darker on the shadow side
     splits: int = 0  # extra objects found by splitting touching blobs
 
 
@@ -141,6 +140,9 @@ class Detector:
         self._grid_roi = self.belt.coarse(self.roi_mask) > 0
         self._belt_width = int(self._grid_roi.sum(axis=self._across).max())  # grid pixels
         self._spread: np.ndarray = self._dist
+        self.shadow_side = ShadowSide()
+        self._free: np.ndarray | None = None  # this frame's belt pixels, for the shadow ring
+        self._ring_px = RING_CM * px_per_cm * self._sx
         self.stats = DetectStats()
 
     def _roi_mask(self, roi: tuple[Point, ...] | None) -> np.ndarray:
@@ -184,6 +186,7 @@ class Detector:
             self._spread = self.belt.spread()
         self._frame = (coarse, mask) if ready else None
         self._diff = self._grid_fg = self._line_sums = None
+        self._free = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
         if learn:
@@ -281,44 +284,41 @@ class Detector:
         power = float(own @ own)
         return float(rest @ own) / power if power > 0 else 0.0
 
-    def _shading(self, piece: np.ndarray, x: int, y: int, small: np.ndarray) -> float:
-        """How much a blob's light varies across it, relative to the belt's light there: the
-        spread of a smooth (quadratic) surface fitted to its lightness over the belt model's,
-        as a share of their mean. A 3D body turns its surface from the light towards its rim
-        (Lambert: a quarter turn away loses a third of the light), so produce is shaded; paint,
-        a seam or a stain lies flat on the belt and is lit exactly as the belt is, whatever the
-        light, the vignetting or the belt's colour. Its grain and worn patches are not a smooth
-        surface and hardly move the fit. inf where the blob has too little inside to tell."""
-        if self.belt.mean is None:
-            return math.inf
-        h, w = piece.shape
-        pad = math.ceil(3 * SHADING_SMOOTH)
-        sh, sw = small.shape[:2]
-        x0, y0 = max(0, x - pad), max(0, y - pad)
-        x1, y1 = min(sw, x + w + pad), min(sh, y + h + pad)
-        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        inside[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = piece
-        depth = cv2.distanceTransform(
-            cv2.copyMakeBorder(inside, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0), cv2.DIST_L2, 3
-        )[1:-1, 1:-1]
-        ys, xs = np.nonzero(depth >= SHADING_INSET)
-        if len(ys) < SHADING_MIN_PIXELS:
-            return math.inf
-        grey = cv2.cvtColor(small[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
-        # The belt's mean on the detector's pixels (its grid is every other pixel).
-        gy = np.minimum(np.arange(y0, y1) // 2, self.belt.shape[0] - 1)
-        gx = np.minimum(np.arange(x0, x1) // 2, self.belt.shape[1] - 1)
-        belt = cv2.cvtColor(self.belt.mean[np.ix_(gy, gx)], cv2.COLOR_BGR2GRAY)
-        smooth = (0, 0)
-        ratio = (cv2.GaussianBlur(grey, smooth, SHADING_SMOOTH)[ys, xs]
-                 / np.maximum(cv2.GaussianBlur(belt, smooth, SHADING_SMOOTH)[ys, xs], 4.0))
-        scale = max(1.0, float(depth.max()))
-        u = (xs - xs.mean()) / scale
-        v = (ys - ys.mean()) / scale
-        terms = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], axis=1)
-        coef, *_ = np.linalg.lstsq(terms, ratio, rcond=None)
-        fit = terms @ coef
-        return float(np.std(fit) / max(float(np.mean(fit)), 1e-3))
+    def _flat(self, piece: np.ndarray, x: int, y: int, small: np.ndarray,
+              mask: np.ndarray) -> bool:
+        """Whether a blob is paint (min_shading on): it shows no sign of a body standing on the
+        belt. A body turns from the light towards its rim; paint is lit flat (its shading's
+        spread below min_shading). Produce lit
+        from straight above or all round can be as flat as paint, but it still takes light from
+        the belt beside it: so a blob with a shadow on the side where this camera's bodies cast
+        theirs is a body. A blob shaded beyond doubt teaches that side; while it is not known, a
+        flat blob is kept (losing produce silently is worse than keeping a mark). Not judged at
+        the view's border (an object coming into view shows too little)."""
+        if self._at_border(piece, x, y):
+            return False
+        shading = None if self.belt.mean is None else fit_shading(piece, x, y, small,
+                                                                       self.belt.mean)
+        if shading is None:
+            return False
+        # Curvature (paint darker than the belt never darker towards its rim) was measured and
+        # is not used: thin dark cylinders (cucumbers) measure as unbent (docs/detection.md).
+        flat = shading.spread < self.cfg.min_shading
+        body = shading.spread >= SHADED_BODY * self.cfg.min_shading
+        if not (flat or body):
+            return False  # shaded, but not beyond doubt: no lesson, no verdict
+        assert self.belt.mean is not None  # _shading gave a verdict
+        if self._free is None:  # once per frame, when a blob first gets this far
+            self._free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)
+        lean = ring_lean(piece, x, y, small, self._free, self.belt.mean, self._ring_px)
+        if lean is None:
+            return False
+        if body:
+            self.shadow_side.learn(lean)
+            return False
+        if self.shadow_side.shadowed(lean) is False:
+            return True
+        self.stats.flat_kept += 1
+        return False
 
     def _thin(self, piece: np.ndarray) -> bool:
         """Whether no disc of the thinnest produce's radius fits in the blob: a painted line, a
@@ -350,8 +350,7 @@ class Detector:
             if ready and self._in_band(piece, x, y):
                 self.stats.bands += 1
                 continue
-            if (ready and self.cfg.min_shading > 0 and not self._at_border(piece, x, y)
-                    and self._shading(piece, x, y, small) < self.cfg.min_shading):
+            if ready and self.cfg.min_shading > 0 and self._flat(piece, x, y, small, mask):
                 self.stats.flat += 1
                 continue
             for part in self._maybe_split(piece, small[y : y + h, x : x + w]):

@@ -9,6 +9,7 @@ share of that interval the module's coil was on (by the module's own edge log)."
 from __future__ import annotations
 
 import random
+import threading
 import time
 
 import cv2
@@ -17,7 +18,7 @@ import pytest
 
 from daemon.cli import main
 from daemon.cli.latency import _LightWatcher, measure_latency
-from daemon.errors import ConfigError, DataError
+from daemon.errors import ConfigError, DataError, DeviceUnavailable
 from daemon.sources.latency import estimate_latency
 from daemon.sources.source import V4L2Source
 from firmware_io.config import parse_io_config
@@ -185,6 +186,23 @@ def test_a_box_outside_the_image_fires_no_pulse():
             measure_latency(watcher, outputs, 0, edges=10, on_s=0.1, fps=60.0)
         time.sleep(1.2)  # past when the first pulse would have been due
         assert not [e for e in outputs.device.edges() if e[2]]
+    finally:
+        outputs.close()
+
+
+def test_a_module_that_stops_answering_ends_the_measurement_naming_it():
+    io = parse_io_config({"backend": "sim", "writer": "thread", "timeout_ms": 50})
+    outputs = open_outputs(io)
+    try:
+        device = outputs.device
+        cap = LedCamera(device, io.lanes[0], latency=0.03, exposure=0.0, period=1 / 60)
+        watcher = _LightWatcher(V4L2Source("/dev/video0", 60.0, capture=cap), LedCamera.BOX)
+        threading.Timer(1.5, device.go_silent).start()  # after the first pulse or two
+        with pytest.raises(DeviceUnavailable, match="lost the module") as e:
+            measure_latency(watcher, outputs, 0, edges=20, on_s=0.1, fps=60.0,
+                            target=io.target())
+        assert str(e.value).startswith(io.target())
+        assert e.value.exit_code == 69
     finally:
         outputs.close()
 

@@ -148,8 +148,10 @@ class LedCamera:
 
 
 def test_the_command_measures_a_cameras_latency_through_a_real_module():
-    # A slow answer on a loaded machine is no failure of the clock being measured.
-    io = parse_io_config({"backend": "sim", "writer": "thread", "timeout_ms": 500})
+    # The writer in its own process, as the daemon runs it: the fake camera's and the
+    # watcher's threads do not hold it up. A slow answer on a loaded machine is no failure of
+    # the clock being measured.
+    io = parse_io_config({"backend": "sim", "timeout_ms": 500})
     outputs = open_outputs(io)
     try:
         device = outputs.device

@@ -379,3 +379,53 @@ def test_a_stop_seen_first_by_one_object_then_by_all_is_integrated_from_its_onse
     speeds = [50.0] * 30 + [0.0] * 10
     true = _drive(belt, speeds, lambda k, v: [v] if k == 30 else [v, v, v])
     assert belt.odometer(39 / FPS) == pytest.approx(true[39], abs=1e-6)
+
+
+def test_a_run_held_before_an_outage_is_not_confirmed_by_what_comes_after_it():
+    # A lone object's sample far slower than the belt is held; then no frame at all for 5 s
+    # (a camera outage), and after it a lone object slow twice (the rule for a hard slowdown
+    # would confirm the run). The belt did who knows what in the gap: the tick held before it
+    # is no onset of the slow belt after it, so it stays as integrated (as predicted) instead
+    # of being integrated again at its sample.
+    belt = BeltMotion(50.0)
+    for k in range(30):
+        belt.advance(k / FPS, [50.0] * 3)
+    held_t = 30 / FPS
+    belt.advance(held_t, [30.0])
+    before = belt.odometer(held_t)
+    for k in range(5):
+        belt.advance(held_t + 5.0 + k / FPS, [30.0])
+    assert belt.odometer(held_t) == pytest.approx(before, abs=1e-9)
+
+
+def _cut_blob_travel_error_after_empty_belt(empty_s: float) -> float:
+    """Whole views alternating with cut-blob ticks for 30 s, an empty belt for empty_s, then
+    1 s of cut blobs alone running 7 % fast (objects coming into view): the odometer's error."""
+    rng = random.Random(1)
+    belt, fps, k = BeltMotion(50.0), 15, 1
+    while k < 30 * fps:
+        t = k / fps
+        if k % 3:
+            belt.advance(t, [50.0 + rng.gauss(0, 0.5), 50.0 + rng.gauss(0, 0.5)])
+        else:
+            c = belt.coarse_sample(t, 53.5 + rng.gauss(0, 4.0))
+            belt.advance(t, [] if c is None else [c])
+        k += 1
+    for _ in range(int(empty_s * fps)):
+        belt.advance(k / fps, [])
+        k += 1
+    t0, o0 = k / fps, belt.odometer(k / fps)
+    for _ in range(fps):
+        c = belt.coarse_sample(k / fps, 53.5 + rng.gauss(0, 4.0))
+        belt.advance(k / fps, [] if c is None else [c])
+        k += 1
+    t = (k - 1) / fps
+    return belt.odometer(t) - o0 - 50.0 * (t - t0)
+
+
+def test_cut_blobs_after_a_long_empty_belt_weigh_no_more_than_after_a_short_one():
+    # The prediction's uncertainty was learnt over gaps of a second or so; read linearly over
+    # ten minutes of empty belt it made the first cut blobs count almost raw (their 7 % fast
+    # bias straight into the odometer).
+    short, long = (_cut_blob_travel_error_after_empty_belt(s) for s in (5.0, 600.0))
+    assert abs(long - short) < 0.2 and abs(long) < 1.5, (short, long)

@@ -485,3 +485,36 @@ def test_live_a_pulse_whose_on_edge_has_passed_by_the_real_clock_is_late_not_fir
     belt.run(1.5, 50.0, sched.tick)
     assert fired == []
     assert sched.stats.late == 1 and sched.stats.committed == 0
+
+
+def _held_run_pulse_error(anchored: bool) -> float:
+    """On-edge error (s) of the one pulse at an object marked inside a held run (below)."""
+    motion = BeltMotion(50.0)
+    fired: list[Commit] = []
+    sched = Schedule(JetsConfig(mode="assist", distance_cm=30.0), Clocks(FPS, motion),
+                     valve_s=0.010, fire=fired.append)
+    pair = {60: [40.0, 40.0], 61: [40.0, 40.0]}
+    mark_k = 64
+    for k in range(150):
+        t = k / FPS
+        motion.advance(t, pair.get(k, [65.0] * 3 if k < 60 else [65.0]))
+        if k == mark_k + 2:  # its track ends, the model decides: the mark read as it stood
+            sched.add(1, motion.odometer(mark_k / FPS), 0.0, 3.0,
+                      mark_t=mark_k / FPS if anchored else None)
+        sched.tick(t)
+    assert len(fired) == 1
+    crossing = mark_k / FPS + 30.0 / 65.0  # the belt really ran at 65 throughout
+    return fired[0].on_s - (crossing - 0.010 - fired[0].ms / 2000)
+
+
+def test_a_target_follows_the_odometer_when_it_integrates_a_held_run_again() -> None:
+    # As in tests/test_belt.py: 65 cm/s seen by three objects, then a touching pair's two slow
+    # ticks taken for a slowdown, then a lone object at 65 held against the falling prediction
+    # until confirmed, when the odometer integrates the held ticks again at their samples. An
+    # object marked inside the held run was marked on the old readings; planned on them, its
+    # pulse went out by the travel the held run had lost (34 ms early); following the
+    # correction at its mark's time, what is left is the commit made while the run was still
+    # held (5 ms).
+    standing, anchored = _held_run_pulse_error(False), _held_run_pulse_error(True)
+    assert standing < -0.025
+    assert abs(anchored) < 0.008 and abs(anchored) < 0.3 * abs(standing), (standing, anchored)

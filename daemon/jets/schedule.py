@@ -53,18 +53,24 @@ class Plan:
     radius_cm: float
     lanes: list[int]
     across_cm: float = 0.0
+    # Where the mark was read (TrackSummary.mark_t, mark_from_t_cm): the target follows the
+    # odometer's corrections at that time. None: the target stands.
+    mark_t: float | None = None
+    mark_from_t_cm: float = 0.0
     on_s: float | None = None  # latest planned on-edge, run seconds
     ms: float = 0.0
     fire_lanes: list[int] = field(default_factory=list)  # lanes clear of kept neighbours
 
 
-@dataclass(frozen=True)
+@dataclass
 class Kept:
     """An object decided, not to be fired at: a pulse must not blow it off."""
 
     target_cm: float  # odometer reading at which its centre meets the jet line
     radius_cm: float
     lanes: frozenset[int]  # lanes its core lies in front of
+    mark_t: float | None = None  # as Plan's
+    mark_from_t_cm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -97,27 +103,45 @@ class Schedule:
     kept: dict[int, Kept] = field(default_factory=dict)
     stats: ScheduleStats = field(default_factory=ScheduleStats)
 
-    def add(self, track: int, mark_cm: float, across_cm: float, radius_cm: float) -> bool:
+    def add(self, track: int, mark_cm: float, across_cm: float, radius_cm: float, *,
+            mark_t: float | None = None, mark_from_t_cm: float = 0.0) -> bool:
+        """mark_t, mark_from_t_cm: where the mark was read (TrackSummary's), so that the target
+        follows a correction of the odometer at that time; without them it stands."""
         lanes = lanes_for(across_cm, radius_cm, self.cfg.lanes)
         if not lanes:
             self.stats.no_lane += 1
             return False
         if track not in self.plans:  # at most one pulse per object
             self.plans[track] = Plan(track, mark_cm + self.cfg.distance_cm, radius_cm, lanes,
-                                     across_cm)
+                                     across_cm, mark_t=mark_t, mark_from_t_cm=mark_from_t_cm)
         return True
 
-    def keep(self, track: int, mark_cm: float, across_cm: float, radius_cm: float) -> None:
+    def keep(self, track: int, mark_cm: float, across_cm: float, radius_cm: float, *,
+             mark_t: float | None = None, mark_from_t_cm: float = 0.0) -> None:
         """An object decided not to be fired at: no pulse may spill onto it."""
         lanes = frozenset(lanes_for(across_cm, radius_cm, self.cfg.lanes))
         if lanes:
-            self.kept[track] = Kept(mark_cm + self.cfg.distance_cm, radius_cm, lanes)
+            self.kept[track] = Kept(mark_cm + self.cfg.distance_cm, radius_cm, lanes,
+                                    mark_t, mark_from_t_cm)
             while len(self.kept) > KEPT_MAX:
                 del self.kept[next(iter(self.kept))]  # the oldest
+
+    def _retarget(self) -> None:
+        """Move each target by the odometer's correction at its mark's time: a held run the
+        odometer confirmed and integrated again (BeltMotion) moved the readings of those ticks
+        and all after them, and a mark read from them moves with them, or the pulse would be
+        planned on a reading the odometer no longer holds."""
+        belt = self.clocks.belt
+        oldest = belt.oldest_t
+        marked: list[Plan | Kept] = [*self.plans.values(), *self.kept.values()]
+        for o in marked:
+            if o.mark_t is not None and o.mark_t >= oldest:
+                o.target_cm = belt.odometer(o.mark_t) + o.mark_from_t_cm + self.cfg.distance_cm
 
     def tick(self, now_s: float) -> list[Commit]:
         """Re-plan every pending object at run time now_s; commit those that are due."""
         out = []
+        self._retarget()
         real_s = self.clocks.run_now(now_s)  # live: the real clock, at least the frame's stamp
         belt = self.clocks.belt
         measured = belt.measured_t is not None and now_s - belt.measured_t <= SPEED_FRESH_S

@@ -129,9 +129,11 @@ class JetStage:
             self.stats.audited += 1
         if tr is not None:
             if d.fire:
-                self.schedule.add(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm)
+                self.schedule.add(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm,
+                                  mark_t=tr.mark_t, mark_from_t_cm=tr.mark_from_t_cm)
             else:  # kept or audited: no pulse may blow it off (schedule.py)
-                self.schedule.keep(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm)
+                self.schedule.keep(tr.id, tr.mark_cm, tr.across_cm, tr.radius_cm,
+                                   mark_t=tr.mark_t, mark_from_t_cm=tr.mark_from_t_cm)
 
     def _stale(self, t: float, learner_alive: bool) -> str | None:
         if not learner_alive:

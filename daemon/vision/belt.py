@@ -63,6 +63,9 @@ class _Held:
     def start(self) -> float:
         return self.ticks[0][0]
 
+    def last_sampled_t(self) -> float:
+        return max(tk for tk, m in self.ticks if m is not None)
+
     def velocities(self, after: float) -> list[float]:
         """A velocity for each tick: its sample, and for a tick with none the samples around
         it interpolated in time (after: the confirming tick's velocity, the run's next)."""
@@ -171,6 +174,11 @@ class BeltMotion:
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
 
     @property
+    def oldest_t(self) -> float:
+        """The earliest time the odometer still holds a reading for (history is trimmed)."""
+        return self._t[0] if self._t else math.inf
+
+    @property
     def scatter_cm_s(self) -> float:
         """The speed samples' scatter about the belt (a robust sigma), 0 until 10 are known."""
         return self._noise if len(self._residuals) >= 10 else 0.0
@@ -193,6 +201,10 @@ class BeltMotion:
             self._anchor = (t, 0.0)
         elif t > self._t[-1]:
             self._held = self._held_next if self._open else self._held_through(self._t[-1])
+            if self._held is not None and t - self._held.last_sampled_t() >= self.GUESS_S:
+                # No tick at all for GUESS_S (a camera outage): what the belt did meanwhile is a
+                # guess, and a run held before it is no onset of what comes after.
+                self._held = None
             self._held_next = None
             self._open = []
             self._rejected_closed += self._rejected_open
@@ -242,8 +254,7 @@ class BeltMotion:
         held = self._held
         if held is None:
             return None
-        last = max(tk for tk, m in held.ticks if m is not None)
-        if t - last >= self.GUESS_S:
+        if t - held.last_sampled_t() >= self.GUESS_S:
             return None
         return replace(held, ticks=held.ticks + ((t, None),), last_sampled=False)
 
@@ -492,7 +503,10 @@ class BeltMotion:
         noise = self._noise if len(self._residuals) >= 10 else 0.0
         strayed = sum(e for e, _ in self._innov) - len(self._innov) * noise * noise
         rate = max(strayed, 0.0) / sum(g for _, g in self._innov)
-        gap = t - self._whole[0]
+        # The rate was learnt over gaps of up to steady_s only (_whole_view), and an empty belt
+        # long after is no less predictable than one a second after: read beyond that it
+        # let the first cut blobs of objects coming into view count almost raw again.
+        gap = min(t - self._whole[0], self._steady_s)
         # A ramp the prediction follows may end at any moment within the gap: off by up to
         # |a| * gap, uniformly likely, a mean square of a third of its square.
         var_p = rate * gap + (self.accel_cm_s2 * min(gap, self._reach_s)) ** 2 / 3.0

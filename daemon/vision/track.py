@@ -83,6 +83,11 @@ class TrackSummary:
     # object for some frames, and the pieces became two tracks that overlap in time. One object,
     # one label: the observer joins the two.
     same_as: int | None = None
+    # The time of the view nearest the centre, and mark_cm less the odometer's reading then:
+    # a later reading at that time (the odometer re-integrated a held run it then confirmed)
+    # gives the mark the same correction (the jets' Schedule does). None: the mark stands.
+    mark_t: float | None = None
+    mark_from_t_cm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -529,6 +534,8 @@ class Tracker:
         views = track.full_views() or track.obs
         g = self.geom
         marks = [self.belt.odometer(o.t) - g.along_cm(o.blob.cx, o.blob.cy) for o in views]
+        mark = float(np.median(marks))
+        nearest = views[int(np.argmin([abs(m - mark) for m in marks]))]
         across = [g.across_cm(o.blob.cx, o.blob.cy) for o in views]
         radii = [o.blob.radius / g.px_per_cm for o in views]
         return TrackSummary(
@@ -538,7 +545,7 @@ class Tracker:
             last_frame=track.obs[-1].frame,
             first_t=track.obs[0].t,
             last_t=track.obs[-1].t,
-            mark_cm=float(np.median(marks)),
+            mark_cm=mark,
             across_cm=float(np.median(across)),
             radius_cm=float(np.median(radii)),
             colour=_median_colour(views),
@@ -546,6 +553,8 @@ class Tracker:
             crops=_evenly(tuple(o.crop for o in track.obs if o.crop is not None), self.keep_crops),
             chroma=_median_chroma(views),
             elongation=float(np.median([_elongation(o.blob) for o in views])),
+            mark_t=nearest.t,
+            mark_from_t_cm=mark - self.belt.odometer(nearest.t),
         )
 
 

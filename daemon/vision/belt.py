@@ -467,7 +467,8 @@ class BeltMotion:
     def coarse_sample(self, t: float, sample_cm_s: float) -> float | None:
         """What a coarse velocity sample over the frame ending at t (a blob cut by the edge of
         the view, followed by its own edge: on the twin its scatter was ten times a whole
-        view's, 8 against 0.8 cm/s) should count as in that tick. Within the tolerance of the
+        view's, 8 against 0.8 cm/s robust sigma, 11-15 cm/s rms with its tails) should count
+        as in that tick. Within the tolerance of the
         prediction it is weighed against the prediction by their variances (`_coarse_gain`):
         while whole views keep the prediction on the belt it counts as the prediction, and as
         the gap since the last whole view grows, or the prediction carries a ramp, it counts

@@ -306,7 +306,7 @@ class Detector:
         body = shading.spread >= SHADED_BODY * self.cfg.min_shading
         if not (flat or body):
             return False  # shaded, but not beyond doubt: no lesson, no verdict
-        assert self.belt.mean is not None  # _shading gave a verdict
+        assert self.belt.mean is not None  # fit_shading gave a verdict, so the belt is known
         if self._free is None:  # once per frame, when a blob first gets this far
             self._free = cv2.bitwise_and(cv2.bitwise_not(mask), self.roi_mask)
         lean = ring_lean(piece, x, y, small, self._free, self.belt.mean, self._ring_px)

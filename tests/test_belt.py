@@ -429,3 +429,28 @@ def test_cut_blobs_after_a_long_empty_belt_weigh_no_more_than_after_a_short_one(
     # bias straight into the odometer).
     short, long = (_cut_blob_travel_error_after_empty_belt(s) for s in (5.0, 600.0))
     assert abs(long - short) < 0.2 and abs(long) < 1.5, (short, long)
+
+
+def test_whole_views_at_the_same_stamp_replace_a_cut_blobs_sample():
+    # A recording gives both cameras one clock: the anterior frame shows only a cut blob (its
+    # sample weighed against the prediction), the posterior frame at the same stamp whole
+    # views. They, not the cut blob, measure the tick: the same as if the cut blob had come
+    # second (and been refused for a tick that already has samples).
+    def run(cut_first: bool) -> BeltMotion:
+        belt = BeltMotion(50.0)
+        for k in range(40):
+            belt.advance(k / FPS, [50.0, 50.0])
+        for k in range(40, 60):
+            t = k / FPS
+            if cut_first:
+                c = belt.coarse_sample(t, 58.0)
+                belt.advance(t, [] if c is None else [c])
+                belt.advance(t, [47.0, 47.2])
+            else:
+                belt.advance(t, [47.0, 47.2])
+                assert belt.coarse_sample(t, 58.0) is None
+        return belt
+
+    a, b = run(True), run(False)
+    assert a.odometer(59 / FPS) == pytest.approx(b.odometer(59 / FPS), abs=1e-9)
+    assert a.speed_cm_s == pytest.approx(b.speed_cm_s, abs=1e-9)

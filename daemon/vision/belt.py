@@ -166,6 +166,7 @@ class BeltMotion:
         # the cut blobs' scatter, from their samples against the whole views around them, and
         # how fast the prediction strays from the belt, from the whole views' innovations.
         self._coarse_t: float | None = None  # the tick coarse_sample last judged
+        self._open_coarse = False  # the open tick's samples are cut blobs' (coarse_sample)
         # raw, since the last whole view (bounded: a view only cut blobs cross never clears it,
         # and samples further than steady_s from a whole view are not used)
         self._coarse_open: deque[tuple[float, float]] = deque(maxlen=64)
@@ -207,6 +208,7 @@ class BeltMotion:
                 self._held = None
             self._held_next = None
             self._open = []
+            self._open_coarse = False
             self._rejected_closed += self._rejected_open
             self._rejected_open = 0
             keep = len(self._held.ticks) if self._held is not None else 1
@@ -223,10 +225,18 @@ class BeltMotion:
                 cut = bisect.bisect_left(self._t, self._t[-1] - self._history_s)
                 del self._t[:cut], self._odo[:cut], self._v[:cut]
         if samples_cm_s:
+            # coarse_sample gives a value only to a tick with no samples yet, so these are cut
+            # blobs' when it judged this tick and the tick is still empty.
+            coarse = self._coarse_t == t and not self._open
+            if not coarse and self._open_coarse:
+                # Whole views in the other camera's frame at the same stamp (a recording gives
+                # both cameras one clock): they, not the cut blobs before them, measure it.
+                self._open = []
+            self._open_coarse = coarse
             self.samples += len(samples_cm_s)
             self._open += samples_cm_s
             self._measure()
-            if self._coarse_t != t:
+            if not coarse:
                 self._whole_view(t)
 
     def _whole_view(self, t: float) -> None:
@@ -319,7 +329,7 @@ class BeltMotion:
             return
         self._held_next = None
         self._rejected_open = sum(1 for x in s if abs(x - v) > tol)
-        if self._coarse_t == self._t[-1]:
+        if self._open_coarse:
             # Cut-blob samples, already weighed against the prediction (coarse_sample): their
             # distance from it is not the belt's scatter, and a lone one at the prediction
             # would pull the noise towards zero.

@@ -151,10 +151,12 @@ class LearnConfig:
     # Beside the flips, each training crop turned by up to jitter_degrees, zoomed within
     # (1 + jitter_scale), moved by up to jitter_shift of its side and relit within (1 +
     # jitter_gain): how one object's crops differ from frame to frame (daemon/learn/augment.py).
-    jitter_degrees: float = 0.0
-    jitter_scale: float = 0.0
-    jitter_shift: float = 0.0
-    jitter_gain: float = 0.0
+    # The mild setting is the default: it beat none on the tuned clip and on both held-out clips
+    # (docs/learning.md, seventh pass); 15/0.1/0.05/0.1 lost recall held out.
+    jitter_degrees: float = 8.0
+    jitter_scale: float = 0.05
+    jitter_shift: float = 0.03
+    jitter_gain: float = 0.05
     # What the fully connected layers see of the last convolution (daemon/learn/net.py HEADS):
     # "flat" its pooled map; "flat+max" also each channel's maximum anywhere; "flat+anomaly" also
     # a learnt score's maximum anywhere, added to the removed logit.

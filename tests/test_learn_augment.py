@@ -77,7 +77,8 @@ def test_a_quarter_turn_is_a_rotation_of_the_crop() -> None:
 def test_the_trainer_jitters_its_batches_deterministically(tmp_path: Path) -> None:
     """Steps with jitter differ from steps without (the batches were changed), and the same
     config gives the same weights twice (replay stays deterministic)."""
-    plain = trained(tmp_path / "a", steps=5)
+    plain = trained(tmp_path / "a", steps=5, jitter_degrees=0.0, jitter_scale=0.0,
+                    jitter_shift=0.0, jitter_gain=0.0)
     jit = trained(tmp_path / "b", steps=5, **JITTER)
     again = trained(tmp_path / "c", steps=5, **JITTER)
     w = [t.net.features[0].weight.detach() for t in (plain, jit, again)]

@@ -319,8 +319,33 @@ class Observer:
         self.posterior = []
 
 
+# At most this share of a blob's colour is a touching neighbour's: a blob more than half its
+# neighbour would be the neighbour's.
+NEIGHBOUR_SHARE = 0.5
+
+
 def _chroma_gap(a: TrackSummary, p: TrackSummary) -> float:
-    return math.dist(a.chroma, p.chroma)
+    """How far apart two tracks' colours are, allowing either to be its own colour mixed with a
+    touching neighbour's (TrackSummary.neighbours): the distance from one's chromaticity to
+    the other's moved towards one of the first's neighbours by up to NEIGHBOUR_SHARE. Only a
+    mix towards the neighbour the track touched is forgiven, so a neighbour itself (the far
+    end of the line) or an object of another colour still differs."""
+    gap = math.dist(a.chroma, p.chroma)
+    for mixed, own in ((a, p), (p, a)):
+        for n in mixed.neighbours:
+            gap = min(gap, _to_mix(mixed.chroma, own.chroma, n))
+    return gap
+
+
+def _to_mix(
+    q: tuple[float, float, float], own: tuple[float, float, float], n: tuple[float, float, float]
+) -> float:
+    """Distance from q to the mixes (1 - w) own + w n, 0 <= w <= NEIGHBOUR_SHARE."""
+    d = [n[i] - own[i] for i in range(3)]
+    dd = sum(x * x for x in d)
+    w = 0.0 if dd == 0.0 else sum((q[i] - own[i]) * d[i] for i in range(3)) / dd
+    w = min(max(w, 0.0), NEIGHBOUR_SHARE)
+    return math.dist(q, tuple(own[i] + w * d[i] for i in range(3)))
 
 
 def _stitch(first: TrackSummary, second: TrackSummary) -> TrackSummary:

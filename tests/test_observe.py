@@ -250,3 +250,47 @@ def test_a_track_the_tracker_calls_a_piece_of_another_shares_its_label():
     labels, _ = drive(belt, obs, 4.0)
     assert [(e["track"], e["removed"]) for e in labels] == [(1, False)]
     assert len(obs.posterior) <= 1 and obs.stats.orphans == 0
+
+
+# Chromaticities measured on the 20-minute hard-case clip (docs/clock.md, "Labels per minute on
+# the hard cases"): a cucumber touching a tomato for its whole anterior pass (object 825), its
+# posterior view alone (the worker took the tomato), and the tomato.
+CUCUMBER_TOUCHING = (0.2068, 0.4688, 0.3249)
+CUCUMBER_ALONE = (0.2215, 0.5363, 0.2425)
+TOMATO = (0.1523, 0.1944, 0.6531)
+
+
+def test_a_colour_mixed_with_a_touching_neighbour_s_still_matches_its_view_alone():
+    # 0.107 apart plainly (tolerance 0.1), but the anterior colour is the cucumber's own with
+    # 20 % of the tomato it touched: with the neighbour known it is kept, the tomato removed.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(replace(summary(1, "anterior", 10.0, radius=5.0), chroma=CUCUMBER_TOUCHING,
+                             neighbours=(TOMATO,)))
+    obs.add_anterior(replace(summary(2, "anterior", 15.0, across=6.0, radius=4.0), chroma=TOMATO,
+                             neighbours=(CUCUMBER_TOUCHING,)))
+    obs.add_posterior(replace(summary(3, "posterior", 100.5, radius=5.0), chroma=CUCUMBER_ALONE))
+    labels, _ = drive(belt, obs, 5.0)
+    assert {e["track"]: e["removed"] for e in labels} == {1: False, 2: True}
+
+
+def test_without_the_neighbour_the_mixed_colour_is_another_object_s():
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(replace(summary(1, "anterior", 10.0, radius=5.0), chroma=CUCUMBER_TOUCHING))
+    obs.add_posterior(replace(summary(3, "posterior", 100.5, radius=5.0), chroma=CUCUMBER_ALONE))
+    labels, _ = drive(belt, obs, 5.0)
+    assert [e["removed"] for e in labels] == [True]
+
+
+def test_a_touching_neighbour_s_colour_excuses_no_mix_away_from_it():
+    # The tomato, mixed with the cucumber it touched, at the very spot of a posterior cucumber:
+    # the cucumber lies towards the tomato's neighbour, not at the tomato mixed with it.
+    belt = BeltMotion(50.0)
+    obs = observer(belt)
+    obs.add_anterior(replace(summary(2, "anterior", 10.0, radius=5.0), chroma=TOMATO,
+                             neighbours=(CUCUMBER_TOUCHING,)))
+    obs.add_posterior(replace(summary(3, "posterior", 100.5, radius=5.0), chroma=CUCUMBER_ALONE,
+                              neighbours=(TOMATO,)))
+    labels, _ = drive(belt, obs, 5.0)
+    assert [e["removed"] for e in labels] == [True]

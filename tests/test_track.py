@@ -321,3 +321,25 @@ def test_a_touching_pair_cut_anew_is_no_speed_sample():
         belt.advance(f / 30, up.speed_samples)
         samples += up.speed_samples
     assert len(samples) >= 6 and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
+
+
+def _coloured(cx, cy, w, h, colour):
+    return Blob(cx, cy, w, h, 0.0, w * h, cx - w / 2 < 2 or cx + w / 2 > 638, colour=colour)
+
+
+def test_a_track_knows_the_colours_of_the_neighbours_it_touched_for_most_of_its_pass():
+    # A green object touching a red one behind it for its whole pass, and a grey one beside
+    # the red one that touches it for its first 7 frames only, drifting off sideways.
+    green, red, grey = (40.0, 120.0, 40.0), (30.0, 30.0, 140.0), (90.0, 90.0, 90.0)
+    frames = []
+    for f in range(34):
+        x = 100 + 15 * f
+        frames.append([_coloured(x, 240, 40, 40, green), _coloured(x - 40, 240, 40, 40, red),
+                       _coloured(x - 45, 262 + 3 * f, 40, 40, grey)])
+    _, finished, _, _ = run(frames, speed=37.5)
+    assert len(finished) == 3
+    by_colour = {round(s.chroma[1], 2): s for s in finished}
+    g, r, k = by_colour[0.6], by_colour[0.15], by_colour[0.33]
+    assert len(g.neighbours) == 1 and g.neighbours[0] == pytest.approx(r.chroma, abs=1e-3)
+    assert len(r.neighbours) == 1 and r.neighbours[0] == pytest.approx(g.chroma, abs=1e-3)
+    assert k.neighbours == ()

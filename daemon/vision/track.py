@@ -83,6 +83,12 @@ class TrackSummary:
     # object for some frames, and the pieces became two tracks that overlap in time. One object,
     # one label: the observer joins the two.
     same_as: int | None = None
+    # The chromaticities of the tracks it touched in at least half its frames. The cut between
+    # touching objects gives each blob some of the other's pixels, so the median colour of a
+    # track that touched for most of its pass lies between its own and its neighbour's: on the
+    # hard-case clip a cucumber touching a tomato read 20 % tomato, 0.11 off its posterior view
+    # alone (tolerance 0.1). The observer allows for that mix along these directions.
+    neighbours: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -546,7 +552,23 @@ class Tracker:
             crops=_evenly(tuple(o.crop for o in track.obs if o.crop is not None), self.keep_crops),
             chroma=_median_chroma(views),
             elongation=float(np.median([_elongation(o.blob) for o in views])),
+            neighbours=self._neighbour_chromas(track),
         )
+
+    def _neighbour_chromas(self, track: Track) -> tuple[tuple[float, float, float], ...]:
+        """The chromaticity of each track this one touched in at least half its frames: enough
+        for the median over its views to be a view in contact."""
+        active = {tr.id: tr for tr in self.active}
+        out = []
+        for other_id, frames in sorted(track.touched.items()):
+            if 2 * frames < len(track.obs):
+                continue
+            if other_id in self._finished:
+                out.append(self._finished[other_id].chroma)
+            elif other_id in active:
+                other = active[other_id]
+                out.append(_median_chroma(other.full_views() or other.obs))
+        return tuple(out)
 
 
 def _is_intrusion(track: Track) -> bool:

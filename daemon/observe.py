@@ -325,15 +325,16 @@ NEIGHBOUR_SHARE = 0.5
 
 
 def _chroma_gap(a: TrackSummary, p: TrackSummary) -> float:
-    """How far apart two tracks' colours are, allowing either to be its own colour mixed with a
-    touching neighbour's (TrackSummary.neighbours): the distance from one's chromaticity to
-    the other's moved towards one of the first's neighbours by up to NEIGHBOUR_SHARE. Only a
-    mix towards the neighbour the track touched is forgiven, so a neighbour itself (the far
-    end of the line) or an object of another colour still differs."""
+    """How far apart two tracks' colours are, allowing the first (the anterior track) to be its
+    own colour mixed with a touching neighbour's (TrackSummary.neighbours): the distance from
+    its chromaticity to the other's moved towards one of its neighbours by up to
+    NEIGHBOUR_SHARE. Only a mix towards a neighbour it touched is forgiven, so the neighbour
+    itself (the far end of the line) or an object of another colour still differs. One way
+    only: the case seen is an anterior pair cut apart and one of it alone in the posterior
+    view (the worker took the other)."""
     gap = math.dist(a.chroma, p.chroma)
-    for mixed, own in ((a, p), (p, a)):
-        for n in mixed.neighbours:
-            gap = min(gap, _to_mix(mixed.chroma, own.chroma, n))
+    for n in a.neighbours:
+        gap = min(gap, _to_mix(a.chroma, p.chroma, n))
     return gap
 
 

@@ -319,8 +319,34 @@ class Observer:
         self.posterior = []
 
 
+# At most this share of a blob's colour is a touching neighbour's: a blob more than half its
+# neighbour would be the neighbour's.
+NEIGHBOUR_SHARE = 0.5
+
+
 def _chroma_gap(a: TrackSummary, p: TrackSummary) -> float:
-    return math.dist(a.chroma, p.chroma)
+    """How far apart two tracks' colours are, allowing the first (the anterior track) to be its
+    own colour mixed with a touching neighbour's (TrackSummary.neighbours): the distance from
+    its chromaticity to the other's moved towards one of its neighbours by up to
+    NEIGHBOUR_SHARE. Only a mix towards a neighbour it touched is forgiven, so the neighbour
+    itself (the far end of the line) or an object of another colour still differs. One way
+    only: the case seen is an anterior pair cut apart and one of it alone in the posterior
+    view (the worker took the other)."""
+    gap = math.dist(a.chroma, p.chroma)
+    for n in a.neighbours:
+        gap = min(gap, _to_mix(a.chroma, p.chroma, n))
+    return gap
+
+
+def _to_mix(
+    q: tuple[float, float, float], own: tuple[float, float, float], n: tuple[float, float, float]
+) -> float:
+    """Distance from q to the mixes (1 - w) own + w n, 0 <= w <= NEIGHBOUR_SHARE."""
+    d = [n[i] - own[i] for i in range(3)]
+    dd = sum(x * x for x in d)
+    w = 0.0 if dd == 0.0 else sum((q[i] - own[i]) * d[i] for i in range(3)) / dd
+    w = min(max(w, 0.0), NEIGHBOUR_SHARE)
+    return math.dist(q, tuple(own[i] + w * d[i] for i in range(3)))
 
 
 def _stitch(first: TrackSummary, second: TrackSummary) -> TrackSummary:

@@ -1,4 +1,5 @@
-"""The paint tests on real produce: blobs cut from footage we did not render (tests/data/bodies)."""
+"""The paint tests on produce we did not render: blobs cut from the independently rendered foreign
+clip (tests/data/bodies)."""
 
 from pathlib import Path
 

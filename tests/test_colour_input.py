@@ -79,10 +79,12 @@ def detail_reference(crops: np.ndarray) -> np.ndarray:
     return (out * ColourInput.SCALE).transpose(0, 3, 1, 2)
 
 
-def trained(tmp_path: Path, colour: str, steps: int = 20) -> Trainer:
+def trained(tmp_path: Path, colour: str, steps: int = 20, **keys: object) -> Trainer:
+    """A small net trained on spotted and clean fruit; keys: other [learn] settings."""
     rng = np.random.default_rng(0)
-    cfg = replace(LearnConfig(), input_size=SIZE, conv1=8, conv2=16, fc=32, lr=1e-3,
-                  input_colour=colour)
+    settings: dict[str, object] = {"lr": 1e-3, "input_colour": colour, **keys}
+    cfg = replace(LearnConfig(), input_size=SIZE, conv1=8, conv2=16, fc=32,
+                  **settings)  # type: ignore[arg-type]
     trainer = Trainer(cfg, tmp_path)
     for f in range(8):
         trainer.add(f, f % 2 == 0, fruit(rng, 6, spotted=f % 2 == 0))

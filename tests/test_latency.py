@@ -23,6 +23,7 @@ from daemon.sources.latency import estimate_latency
 from daemon.sources.source import V4L2Source
 from firmware_io.config import parse_io_config
 from firmware_io.outputs import open_outputs
+from tests.test_source_stamp import FakeCapture
 
 DARK, BRIGHT = 40.0, 200.0
 
@@ -101,7 +102,7 @@ def test_a_light_that_is_not_the_coils_is_refused():
         estimate_latency(edges, other)
 
 
-class LedCamera:
+class LedCamera(FakeCapture):
     """cv2.VideoCapture as V4L2Source uses it: frames on the real clock, `period` apart, each
     exposed `exposure` long and stamped `latency` after its exposure's middle; the light (the box
     BOX) as bright as the share of the exposure the module's coil was on."""
@@ -114,12 +115,6 @@ class LedCamera:
         self.next_stamp = time.monotonic() + period
         self.stamp = 0.0
         self.noise = np.random.default_rng(3)
-
-    def isOpened(self) -> bool:  # noqa: N802 (OpenCV's name)
-        return True
-
-    def set(self, prop: int, value: float) -> bool:
-        return True
 
     def get(self, prop: int) -> float:
         if prop == cv2.CAP_PROP_POS_MSEC:
@@ -142,9 +137,6 @@ class LedCamera:
         image[y0:y1, x0:x1] = DARK + (BRIGHT - DARK) * share
         image += self.noise.normal(0, 2.0, image.shape)
         return True, np.clip(image, 0, 255).astype(np.uint8)
-
-    def release(self) -> None:
-        pass
 
 
 def test_the_command_measures_a_cameras_latency_through_a_real_module():

@@ -21,19 +21,15 @@ from daemon.learn.net import ProduceNet
 from daemon.learn.trainer import CheckpointError, Trainer
 from daemon.serve.preprocess import to_nchw
 from tests.test_colour_input import SIZE, VEGBOT, fruit, served
+from tests.test_colour_input import trained as colour_trained
 
 JITTER = dict(jitter_degrees=15.0, jitter_scale=0.1, jitter_shift=0.05, jitter_gain=0.1)
 
 
 def trained(tmp_path: Path, steps: int = 20, **keys: object) -> Trainer:
-    rng = np.random.default_rng(0)
-    cfg = replace(LearnConfig(), input_size=SIZE, conv1=8, conv2=16, fc=32, **keys)  # type: ignore[arg-type]
-    trainer = Trainer(cfg, tmp_path)
-    for f in range(8):
-        trainer.add(f, f % 2 == 0, fruit(rng, 6, spotted=f % 2 == 0))
-    for _ in range(steps):
-        trainer.step(8)
-    return trainer
+    """test_colour_input's small trainer at the default colour input and rate."""
+    d = LearnConfig()
+    return colour_trained(tmp_path, d.input_colour, steps, **{"lr": d.lr, **keys})
 
 
 def test_jitter_off_leaves_crops_and_draws_alone() -> None:

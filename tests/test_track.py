@@ -266,6 +266,20 @@ def test_an_object_cut_in_halves_for_its_whole_pass_stays_the_splitter_s_call():
     assert len(finished) == 2 and all(s.same_as is None for s in finished)
 
 
+
+def _speed_samples(frames: list, speed: float, advance: bool) -> list[float]:
+    """The speed samples a tracker gives over frames at 30 fps (advance: the belt estimate is
+    fed them, as in the pipeline)."""
+    belt = BeltMotion(speed)
+    tr = Tracker("anterior", TrackConfig(), BeltFrame("+x", PPC, 640, 480), belt)
+    samples: list[float] = []
+    for f, blobs in enumerate(frames):
+        up = tr.update(f, f / 30, blobs)
+        if advance:
+            belt.advance(f / 30, up.speed_samples)
+        samples += up.speed_samples
+    return samples
+
 def test_a_merge_or_a_split_is_no_speed_sample():
     # A 40 px object at 15 px per frame (37.5 cm/s); in frames 10..12 its blob takes in a
     # neighbour's 60 px behind it (the centre jumps back 30 px), then they part again.
@@ -273,13 +287,7 @@ def test_a_merge_or_a_split_is_no_speed_sample():
     for f in range(24):
         x = 100 + 15 * f
         frames.append([box(x - 30, 240, 100, 40) if 10 <= f <= 12 else box(x, 240, 40, 40)])
-    belt = BeltMotion(37.5)
-    geom = BeltFrame("+x", PPC, 640, 480)
-    tr = Tracker("anterior", TrackConfig(), geom, belt)
-    samples = []
-    for f, blobs in enumerate(frames):
-        up = tr.update(f, f / 30, blobs)
-        samples += up.speed_samples
+    samples = _speed_samples(frames, 37.5, advance=False)
     assert samples and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
 
 
@@ -312,14 +320,7 @@ def test_a_touching_pair_cut_anew_is_no_speed_sample():
             frames.append([front, box(x - 45, 240, 30, 40), box(x - 25, 240, 10, 40)])
         else:
             frames.append([front, box(x - 40, 240, 40, 40)])
-    belt = BeltMotion(37.5)
-    geom = BeltFrame("+x", PPC, 640, 480)
-    tr = Tracker("anterior", TrackConfig(), geom, belt)
-    samples = []
-    for f, blobs in enumerate(frames):
-        up = tr.update(f, f / 30, blobs)
-        belt.advance(f / 30, up.speed_samples)
-        samples += up.speed_samples
+    samples = _speed_samples(frames, 37.5, advance=True)
     assert len(samples) >= 6 and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
 
 

@@ -26,7 +26,6 @@ class Shading:
     """A blob's lightness over the belt's, as fitted by a smooth (quadratic) surface."""
 
     spread: float  # the fit's standard deviation over its mean
-    least_curvature: float  # the smaller eigenvalue of its Hessian, per mean, per radius squared
     lightness: float  # its mean: < 1 darker than the belt there
 
 
@@ -62,7 +61,7 @@ def fit_shading(piece: np.ndarray, x: int, y: int, small: np.ndarray,
     smooth = (0, 0)
     ratio = (cv2.GaussianBlur(grey, smooth, SHADING_SMOOTH)[ys, xs]
              / np.maximum(cv2.GaussianBlur(belt, smooth, SHADING_SMOOTH)[ys, xs], 4.0))
-    # Coordinates in units of the blob's inscribed radius, so curvature is per blob size.
+    # Coordinates in units of the blob's inscribed radius: the fit alike at every blob size.
     scale = max(1.0, float(depth.max()))
     u = (xs - xs.mean()) / scale
     v = (ys - ys.mean()) / scale
@@ -70,6 +69,4 @@ def fit_shading(piece: np.ndarray, x: int, y: int, small: np.ndarray,
     coef, *_ = np.linalg.lstsq(terms, ratio, rcond=None)
     fit = terms @ coef
     mean = max(float(np.mean(fit)), 1e-3)
-    hessian = np.array([[2 * coef[3], coef[5]], [coef[5], 2 * coef[4]]]) / mean
-    return Shading(spread=float(np.std(fit)) / mean,
-                   least_curvature=float(np.linalg.eigvalsh(hessian)[0]), lightness=mean)
+    return Shading(spread=float(np.std(fit)) / mean, lightness=mean)

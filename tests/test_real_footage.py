@@ -4,15 +4,20 @@ hand placing them, feet below the belt (tests/data/real/README.md: source and MI
 import json
 from pathlib import Path
 
+import pytest
+
 from daemon.cli.detect import SingleCamera, run_detect
 from daemon.config import DetectConfig, TrackConfig, parse_roi
 
 VIDEO = Path(__file__).resolve().parent / "data" / "real" / "delta_conveyor_belt.mp4"
 
 
-def test_each_packet_is_one_track_and_nothing_off_the_belt_is(tmp_path):
+# The splitter on is the daemon's default; off is what a belt of lone items would set. Printed
+# packets (many colours, crimped ends) are what a splitter cuts by mistake, so both must hold.
+@pytest.mark.parametrize("split_touching", [True, False], ids=["splitter-on", "splitter-off"])
+def test_each_packet_is_one_track_and_nothing_off_the_belt_is(tmp_path, split_touching):
     roi = parse_roi([80, 226, 366, 322], "roi")  # the green belt, by eye from one frame
-    detect = DetectConfig(split_touching=False)  # printed packets: many colours, crimped ends
+    detect = DetectConfig(split_touching=split_touching)
     cam = SingleCamera(str(VIDEO), 30.0, 5.0, "-x", 50.0, roi, detect, TrackConfig())
     summary = run_detect(cam, None, tmp_path / "ev.jsonl", progress=False)
     assert summary.frames == 387

@@ -344,3 +344,21 @@ def test_a_track_knows_the_colours_of_the_neighbours_it_touched_for_most_of_its_
     assert len(g.neighbours) == 1 and g.neighbours[0] == pytest.approx(r.chroma, abs=1e-3)
     assert len(r.neighbours) == 1 and r.neighbours[0] == pytest.approx(g.chroma, abs=1e-3)
     assert k.neighbours == ()
+
+
+def test_a_slow_belt_at_a_high_frame_rate_keeps_its_speed_though_centres_step_whole_pixels():
+    # 7 cm/s at 90 fps and 12 px/cm: 0.93 px a frame. A large uniform object's centre, found at
+    # the detector's half scale, moves in steps of 2 px: one-frame samples read 0, 15 or 30
+    # cm/s, never 7. Fed them, the odometer confirmed the zeros as slowdowns and fell 12 % short
+    # here (on a rendered clip it ended at 0 cm/s); samples over sample_s (4 x 2 px) read 7.
+    fps, speed, quantum = 90.0, 7.0, 2.0
+    belt = BeltMotion(speed)
+    tr = Tracker("anterior", TrackConfig(), BeltFrame("+x", PPC, 640, 480), belt,
+                 centre_quantum_px=quantum)
+    assert tr.sample_s == pytest.approx(4 * quantum / (speed * PPC))
+    for f in range(1, 540):  # 6 s: the object crosses from x = 100 to 604
+        x = 100.0 + speed * PPC * f / fps
+        up = tr.update(f, f / fps, [box(quantum * round(x / quantum), 240, 120, 90)])
+        belt.advance(f / fps, up.speed_samples)
+    assert belt.speed_cm_s == pytest.approx(speed, rel=0.02)
+    assert belt.travel(1 / fps, 539 / fps) == pytest.approx(speed * 538 / fps, rel=0.02)

@@ -59,7 +59,8 @@ def build_camera(
     w, h = size
     geom = BeltFrame(direction, px_per_cm, w, h)
     detector = Detector(detect, (w, h), roi, px_per_cm, direction)
-    tracker = Tracker(name, track, geom, belt, ids, keep_crops)
+    tracker = Tracker(name, track, geom, belt, ids, keep_crops,
+                      centre_quantum_px=1.0 / detect.scale)
     return Camera(geom, detector, tracker, MarkFilter(geom, belt))
 
 

@@ -175,6 +175,11 @@ class BeltMotion:
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
 
     @property
+    def nominal_cm_s(self) -> float:
+        """The belt's configured speed (the estimate's start, and the tolerance's least scale)."""
+        return self._nominal
+
+    @property
     def oldest_t(self) -> float:
         """The earliest time the odometer still holds a reading for (history is trimmed)."""
         return self._t[0] if self._t else math.inf

@@ -50,6 +50,10 @@ class Track:
     born_in: int | None = None
     # The tracks touching this one in the last frame it was seen in.
     contacts: frozenset[int] = frozenset()
+    # obs[clean_from:] were followed frame to frame with nothing that moves a blob's centre
+    # off the belt's travel (a cut, a merge, coasting, a contact made or lost): a speed sample
+    # may span any stretch of them.
+    clean_from: int = 0
 
     @property
     def last(self) -> Observation:
@@ -135,6 +139,17 @@ class Tracker:
     # Pieces rejoin, or a blob counts as a merge, when its area is the object's (the tracks')
     # usual area within this factor: segmentation of one object varies by far less.
     AREA_FACTOR = 1.35
+    # A speed sample spans at least this many steps of a blob centre's quantum (see __init__)
+    # of nominal belt travel. A centre moves in steps of the detector's pixel: on a slow belt
+    # at a high frame rate (7 cm/s at 90 fps, 12 px/cm: 0.9 px a frame, a 2 px quantum) a
+    # one-frame sample read 0 or 15 cm/s, never 7, and the odometer, which confirms
+    # slowdowns, ratcheted to a stop. Over four quanta one quantum at each end is a quarter of
+    # the travel or less. Where a frame already carries that much travel (the usual belt: 20
+    # px a frame at 50 cm/s, 30 fps, 12 px/cm) a sample spans one frame, as before.
+    SAMPLE_QUANTA = 4.0
+    # ... but no longer than this: the odometer's speed fit spans 0.3 s, and a longer sample
+    # would smear a stop's onset past it.
+    MAX_SAMPLE_S = 0.15
 
     def __init__(
         self,
@@ -144,12 +159,18 @@ class Tracker:
         belt: BeltMotion,
         ids: Iterator[int] | None = None,
         keep_crops: int = 8,
+        centre_quantum_px: float = 1.0,
     ) -> None:
+        """centre_quantum_px: the step a blob's centre moves in, in image pixels (the
+        detector's own pixel: 1 / its scale)."""
         self.keep_crops = keep_crops
         self.camera = camera
         self.cfg = cfg
         self.geom = geom
         self.belt = belt
+        nominal_px_s = abs(belt.nominal_cm_s) * geom.px_per_cm
+        self.sample_s = (min(self.MAX_SAMPLE_S, self.SAMPLE_QUANTA * centre_quantum_px
+                             / nominal_px_s) if nominal_px_s > 0 else 0.0)
         self._ids = ids if ids is not None else itertools.count(1)
         self.active: list[Track] = []
         self.noise_tracks = 0  # tracks that ended before min_hits: flicker, specks
@@ -186,8 +207,10 @@ class Tracker:
             if not (obs.coasted or prev.coasted):
                 whole: list[float] = []
                 edge: list[float] = []
-                self._speed_sample(prev, obs, whole, edge)
+                self._speed_sample(track, whole, edge)
                 sampled.append((track, whole, edge))
+            else:
+                track.clean_from = len(track.obs) - 1
         for track in self.active:
             if track.id in coasting and track.last.frame != frame:
                 track.obs.append(self._coasted(track, frame, t))
@@ -211,6 +234,7 @@ class Tracker:
                 # touching pair seen as two tracks and, every other frame, a piece between them
                 # gave samples of 38-50 and 80-90 cm/s on a belt at 65: the slow ones, within
                 # the tolerance, bent the speed to a stop that was not.
+                track.clean_from = len(track.obs) - 1
                 continue
             out.speed_samples += whole
             edge_samples += edge
@@ -420,33 +444,50 @@ class Tracker:
         by_id = {track.id: track for track in self.active}
         return [(by_id[tid], j) for tid, j in greedy_pairs(candidates)]
 
-    def _speed_sample(self, prev: Observation, obs: Observation, samples: list[float],
+    def _speed_sample(self, track: Track, samples: list[float],
                       edge_samples: list[float]) -> None:
-        if obs.t <= prev.t:
+        """The belt velocity a track saw, over its last frame or, where a frame moves a blob
+        by too few of its centre's steps, over the last `sample_s` it was followed cleanly."""
+        prev, obs = track.obs[-2], track.obs[-1]
+        if obs.t <= prev.t or not self._clean_step(prev.blob, obs.blob):
+            track.clean_from = len(track.obs) - 1
             return
-        a, b = prev.blob, obs.blob
+        start = self._sample_start(track)
+        if start is None:
+            return  # followed cleanly for less than sample_s
+        a, b, dt = start.blob, obs.blob, obs.t - start.t
+        if b.ends_clipped:
+            # Half out of view, the centre moves by half the travel; the edge still in view
+            # moves with the belt. So an object parked across the edge still tells of a stop.
+            entering = self._entering(b)
+            moved = self._true_edge(b, entering) - self._true_edge(a, entering)
+            edge_samples.append(moved / dt)
+            return
+        moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
+        samples.append(moved / dt)
+
+    def _clean_step(self, a: Blob, b: Blob) -> bool:
+        """Whether a blob's centre moved from a to b (consecutive views) by the belt alone."""
         # Only a cut at an end along the belt moves the centre off the object's travel: a seam
         # clipped by both belt edges is followed by its centre, not by one of its edges (twice
         # the jitter, ±20 % of the speed at 8 px/cm, which ratcheted the odometer by 2.5 cm in
         # six frames when such a seam was alone in view).
         if a.ends_clipped != b.ends_clipped:
-            return  # the centre jumps as the object comes wholly into view
+            return False  # the centre jumps as the object comes wholly into view
         if a.ends_clipped:
-            # Half out of view, the centre moves by half the travel; the edge still in view
-            # moves with the belt. So an object parked across the edge still tells of a stop.
-            entering_a, entering_b = self._entering(a), self._entering(b)
-            if entering_a != entering_b:
-                return
-            moved = self._true_edge(b, entering_b) - self._true_edge(a, entering_a)
-            edge_samples.append(moved / (obs.t - prev.t))
-            return
-        if not a.area / self.AREA_FACTOR <= b.area <= a.area * self.AREA_FACTOR:
-            # Merged with a neighbour, or cut by the splitter, since the last frame: the
-            # centre moved by the change of blob, not by the belt (two touching objects
-            # merging and parting as they left the view made a stop of a running belt).
-            return
-        moved = self.geom.along_cm(b.cx, b.cy) - self.geom.along_cm(a.cx, a.cy)
-        samples.append(moved / (obs.t - prev.t))
+            return self._entering(a) == self._entering(b)
+        # Merged with a neighbour, or cut by the splitter, since the last frame: the centre
+        # moved by the change of blob, not by the belt (two touching objects merging and
+        # parting as they left the view made a stop of a running belt).
+        return a.area / self.AREA_FACTOR <= b.area <= a.area * self.AREA_FACTOR
+
+    def _sample_start(self, track: Track) -> Observation | None:
+        """The latest clean view at least sample_s before the track's last one."""
+        latest = track.obs[-1].t - self.sample_s + 1e-9
+        for i in range(len(track.obs) - 2, track.clean_from - 1, -1):
+            if track.obs[i].t <= latest:
+                return track.obs[i]
+        return None
 
     def _entering(self, blob: Blob) -> bool:
         return self.geom.along_cm(blob.cx, blob.cy) < 0

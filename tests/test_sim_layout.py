@@ -48,10 +48,11 @@ def test_separate_objects_never_overlap_and_lie_fully_on_the_belt():
 def _group_blobs(members: list[Placed]) -> int:
     """How many blobs a foreground mask of the group would give (one = they touch)."""
     lo, hi = min(m.u_px for m in members), max(m.u_px for m in members)
-    canvas = np.zeros((G.height, hi - lo + 400), np.uint8)
+    canvas = np.zeros((G.height, round(hi - lo) + 400), np.uint8)
     for m in members:
         s = shape_for(m.look, G.px_per_cm)
-        x0 = 200 + (hi - m.u_px) - s.anchor[0]  # image x grows as u falls
+        # Image x grows as u falls; a group's members share the arrival's sub-pixel fraction.
+        x0 = 200 + round(hi - m.u_px) - s.anchor[0]
         y0 = m.y_px - s.anchor[1]
         h, w = s.mask.shape
         canvas[y0 : y0 + h, x0 : x0 + w] |= s.mask.astype(np.uint8)

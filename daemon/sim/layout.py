@@ -50,7 +50,7 @@ def sprite_for(look: Look, px_per_cm: float, shading: Shading = DEFAULT_SHADING)
 class Placed:
     id: int
     look: Look
-    u_px: int
+    u_px: float  # sub-pixel: produce lands anywhere, not on the camera's pixel grid
     y_px: int
     group: int | None  # touching-group id, shared by the 2-3 members
     spin: float = 0.0  # radians of in-plane turn per px of belt travel (a rolling fruit)
@@ -139,7 +139,7 @@ def lay_out(geometry: Geometry, travel_end_px: int, rng: np.random.Generator,
             # 0.3-1 rad per 50 cm either way: up to about 60 degrees across one view.
             spin = float(rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0])) / (50.0 * g.px_per_cm)
         for m in members:
-            placed.append(Placed(len(placed), m.look, round(u_origin) - m.dx,
+            placed.append(Placed(len(placed), m.look, u_origin - m.dx,
                                  m.dy + shift, gid, spin))
 
 

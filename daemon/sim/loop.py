@@ -94,7 +94,7 @@ class LoopObject:
     mark_cm: float  # world travel when its centre crossed the anterior view centre
     across_cm: float
     radius_cm: float
-    worker_px: int  # world travel (px) at which it reaches the worker
+    worker_px: float  # world travel (px) at which it reaches the worker
     jet_t: float | None = None  # when its centre crossed the jet line (None: not in the run)
     jetted: bool = False
 
@@ -165,9 +165,9 @@ class LoopScene(Scene):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.jetted: dict[int, int] = {}  # object id -> travel (px) from which it is gone
+        self.jetted: dict[int, float] = {}  # object id -> travel (px) from which it is gone
 
-    def placement(self, o: Placed, travel_px: int) -> Any:
+    def placement(self, o: Placed, travel_px: float) -> Any:
         gone = self.jetted.get(o.id)
         if gone is not None and travel_px >= gone:
             return None
@@ -267,6 +267,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
     marks = [o.mark_cm for o in objs]
     travel_cm = np.asarray(p.belt.travel_cm, dtype=float)
     travel_px = p.travel_px
+    drawn_at = p.travel_subpx  # the cameras' (sub-pixel) travel
     ticks = p.belt.ticks
     res = LoopResult(opts, objects=objs)
     coil_of = {i: c for i, c in enumerate(cfg.io.lanes)}
@@ -356,10 +357,10 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
                 lanes = [lane for a, b, lane in spans if a <= o.across_cm < b]
                 if any(air_on(lane, base + o.jet_t - valve_s, edges) for lane in lanes):
                     o.jetted = True
-                    scene.jetted[o.id] = int(travel_px[k])
+                    scene.jetted[o.id] = float(drawn_at[k])
             for cam in CAMERAS:
-                moved = float(travel_px[k] - travel_px[k - 1]) if k else 0.0
-                image, _ = renderers[cam].render(int(travel_px[k]), 1.0, moved)
+                moved = float(drawn_at[k] - drawn_at[k - 1]) if k else 0.0
+                image, _ = renderers[cam].render(float(drawn_at[k]), 1.0, moved)
                 for e in pipe.process(cam, Frame(k, t, image)).events:
                     if e["type"] == "reject":
                         d = res.decisions.get(e["track"])

@@ -27,6 +27,7 @@ from daemon.sim.worker import Outcome
 
 _NOISE_PATTERNS = 8
 _SPIN_STEP = math.radians(5.0)
+_WHOLE = 1e-6  # a travel fraction below this is drawn as the whole pixel (no blend)
 
 
 @dataclass(frozen=True)
@@ -50,18 +51,19 @@ class Scene:
         self.shading = shading
         self.objects = sorted(objects, key=lambda o: o.u_px)
         self.outcomes = outcomes
-        self._u = np.array([o.u_px for o in self.objects], dtype=np.int64)
+        self._u = np.array([o.u_px for o in self.objects], dtype=np.float64)
         # Generous reach: the largest sprite half-size (with its shadow) plus the largest nudge.
         self._reach = max(260, round((2 * max_radius_cm + NUDGE_MAX_CM) * geometry.px_per_cm) + 60)
 
-    def in_range(self, travel_px: int, x0: int, x1: int) -> list[Placed]:
+    def in_range(self, travel_px: float, x0: int, x1: int) -> list[Placed]:
         """Objects whose anchor may lie within world x [x0 - reach, x1 + reach) at this travel."""
         lo = np.searchsorted(self._u, travel_px - x1 - self._reach, side="left")
         hi = np.searchsorted(self._u, travel_px - x0 + self._reach, side="right")
         return sorted(self.objects[lo:hi], key=lambda o: o.id)
 
-    def placement(self, o: Placed, travel_px: int) -> tuple[Look, int, int] | None:
-        """Look and world anchor (x, y) of an object at this travel; None once it was removed."""
+    def placement(self, o: Placed, travel_px: float) -> tuple[Look, float, int] | None:
+        """Look and world anchor (x, y) of an object at this travel; None once it was removed.
+        x is sub-pixel (the belt's travel is); y is the object's whole-pixel row."""
         x = travel_px - o.u_px
         if x < self.geometry.worker_px:
             return _spun(o, o.look, x), x, o.y_px
@@ -73,7 +75,21 @@ class Scene:
         return _spun(o, out.nudge.look, x), x + out.nudge.dx, o.y_px + out.nudge.dy
 
 
-def _spun(o: Placed, look: Look, x: int) -> Look:
+def _shifted(premul: NDArray[np.float32], keep: NDArray[np.float32],
+             frac: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """A sprite moved right by frac (0 < frac < 1) of a pixel, one column wider: column j
+    takes 1 - frac of source column j and frac of column j - 1 (the area each covers of it).
+    Outside the sprite premul is the paste's rounding +0.5 and keep is 1 (the belt shows)."""
+    h, w = keep.shape[:2]
+    p = cv2.copyMakeBorder(premul, 0, 0, 1, 1, cv2.BORDER_CONSTANT, value=(0.5, 0.5, 0.5))
+    k = cv2.copyMakeBorder(keep.reshape(h, w), 0, 0, 1, 1, cv2.BORDER_CONSTANT, value=1.0)
+    a = 1.0 - frac
+    ps = cv2.addWeighted(p[:, 1:], a, p[:, :-1], frac, 0.0)
+    ks = cv2.addWeighted(k[:, 1:], a, k[:, :-1], frac, 0.0)
+    return np.asarray(ps, np.float32), np.asarray(ks, np.float32).reshape(h, w + 1, 1)
+
+
+def _spun(o: Placed, look: Look, x: float) -> Look:
     """A rolling object's look at world x; the angle is quantised so a few sprites serve a pass."""
     if o.spin == 0.0:
         return look
@@ -107,14 +123,27 @@ class CameraRenderer:
             self._lut = np.round(255.0 * levels ** (1.0 / cam.gamma)).astype(np.uint8)
         self._rng = rng
 
-    def render(self, travel_px: int, gain: float,
+    def render(self, travel_px: float, gain: float,
                step_px: float = 0.0) -> tuple[U8Image, list[Seen]]:
-        """The image at this belt travel; step_px is the travel since the previous tick (for
-        motion blur)."""
+        """The image at this belt travel (px, sub-pixel); step_px is the travel since the
+        previous tick (for motion blur).
+
+        A sensor pixel integrates the light over its area, so whatever lies a fraction of a pixel
+        off the grid shows in its edge pixels' levels. Belt and sprites are drawn that way: each
+        output pixel is the area-weighted mix of the two source pixels it straddles along travel
+        (the exact box integral of a piecewise-constant image shifted by the fraction). At a
+        whole-pixel travel this is the plain copy."""
         g = self.scene.geometry
         band = self._work[g.belt_y0 : g.belt_y1]
         # The belt column under canvas column x is x + offset - travel (see layout's convention).
-        band[:] = self.scene.belt.window(self._offset - travel_px)
+        c = self._offset - travel_px
+        c0 = math.floor(c)
+        frac = c - c0
+        if frac < _WHOLE:
+            band[:] = self.scene.belt.window(c0)
+        else:
+            win = self.scene.belt.window(c0, extra=1)
+            cv2.addWeighted(win[:, :-1], 1.0 - frac, win[:, 1:], frac, 0.0, dst=band)
         seen: list[Seen] = []
         for o in self.scene.in_range(travel_px, self._offset, self._offset + g.along_px):
             where = self.scene.placement(o, travel_px)
@@ -123,9 +152,14 @@ class CameraRenderer:
             look, wx, wy = where
             sprite = sprite_for(look, g.px_per_cm, self.scene.shading)
             ax, ay = wx - self._offset, wy
-            x0, y0 = ax - sprite.anchor[0], ay - sprite.anchor[1]
-            self._paste(sprite.premul, sprite.keep, x0, y0)
-            cx, cy = x0 + sprite.centre[0], y0 + sprite.centre[1]
+            left, y0 = ax - sprite.anchor[0], ay - sprite.anchor[1]
+            x0 = math.floor(left)
+            if -sprite.keep.shape[1] - 1 < x0 < g.along_px:  # any of it in view
+                premul, keep = sprite.premul, sprite.keep
+                if left - x0 >= _WHOLE:
+                    premul, keep = _shifted(premul, keep, left - x0)
+                self._paste(premul, keep, x0, y0)
+            cx, cy = left + sprite.centre[0], y0 + sprite.centre[1]
             if 0 <= cx < g.along_px and 0 <= cy < g.across_px or (
                     self.truth_edges and self._body_in_view(sprite.mask, x0, y0)):
                 ix, iy = g.point_to_image(cx, cy)

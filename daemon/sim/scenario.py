@@ -130,7 +130,8 @@ class _Plan:
 
     geometry: Geometry
     belt: BeltTimeline
-    travel_px: np.ndarray
+    travel_px: np.ndarray  # whole pixels, per tick
+    travel_subpx: np.ndarray  # what the cameras render at, per tick
     objects: list[Placed]
     outcomes: dict[int, Outcome]
     gains: dict[str, np.ndarray]
@@ -165,7 +166,8 @@ def plan(opts: SimOptions) -> _Plan:
              if opts.lighting else lighting.steady(ticks) for cam in CAMERAS}
     faults = {cam: camfaults.random_faults(ticks, opts.fps, g.height, _rng(opts.seed, _FAULTS[cam]))
               if opts.dropped_frames else camfaults.no_faults() for cam in CAMERAS}
-    return _Plan(g, belt, travel_px, objects, outcomes, gains, faults)
+    return _Plan(g, belt, travel_px, belt.travel_subpx(g.px_per_cm), objects, outcomes, gains,
+                 faults)
 
 
 def _bruised(objects: list[Placed], rng: np.random.Generator) -> list[Placed]:
@@ -209,9 +211,9 @@ def simulate(out_dir: Path, opts: SimOptions,
                 if not p.faults[cam].written(k):
                     continue
                 frame_no = len(frame_ticks[cam])
-                moved = float(p.travel_px[k] - p.travel_px[k - 1]) if k else 0.0
-                frame, seen = renderers[cam].render(int(p.travel_px[k]), float(p.gains[cam][k]),
-                                                    moved)
+                at = p.travel_subpx
+                moved = float(at[k] - at[k - 1]) if k else 0.0
+                frame, seen = renderers[cam].render(float(at[k]), float(p.gains[cam][k]), moved)
                 bad = p.faults[cam].corrupt.get(k)
                 if bad is not None:
                     frame = renderers[cam].corrupt(frame, bad)

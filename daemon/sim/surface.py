@@ -56,8 +56,10 @@ class BeltStrip:
         if b.marks:
             _paint_marks(lum, g.px_per_cm, b, rng)
         strip = np.clip(lum, 0, 255).astype(np.uint8)
-        # Extend by one view so every window is a contiguous slice, never a wrap-around.
-        self._strip = np.ascontiguousarray(np.concatenate([strip, strip[:, : g.along_px]], axis=1))
+        # Extend by one view (and a column) so every window is a contiguous slice, never a
+        # wrap-around.
+        self._strip = np.ascontiguousarray(np.concatenate([strip, strip[:, : g.along_px + 1]],
+                                                          axis=1))
         self._width = g.along_px
 
     def _add_seams(self, img: NDArray[np.float32], px_per_cm: float, b: BeltLook,
@@ -122,9 +124,10 @@ class BeltStrip:
             sub = blob[ys - y : ye - y, :, None] * strength
             img[ys:ye, x : x + 2 * size] *= 1.0 + sub * (tint - 1.0)
 
-    def window(self, c0: int) -> U8Image:
+    def window(self, c0: int, extra: int = 0) -> U8Image:
+        """extra: columns beyond the view (1 for a sub-pixel blend of neighbours)."""
         c = c0 % self.length
-        return self._strip[:, c : c + self._width]
+        return self._strip[:, c : c + self._width + extra]
 
 
 def _texture(kind: str, h: int, w: int, px_per_cm: float,

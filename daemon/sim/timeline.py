@@ -30,8 +30,14 @@ class BeltTimeline:
         return len(self.speed_cm_s)
 
     def travel_px(self, px_per_cm: float) -> NDArray[np.int64]:
-        # Rounded once, here, so the belt texture and every object on it move by the same pixels.
+        """Whole pixels: for what is counted per pixel (the worker's reach, a jetted object)."""
         return np.round(self.travel_cm * px_per_cm).astype(np.int64)
+
+    def travel_subpx(self, px_per_cm: float) -> NDArray[np.float64]:
+        """What the cameras render at: a real belt does not move in whole pixels, and a real
+        sensor's edge pixels carry the sub-pixel position (render.py). The belt texture and every
+        object on it still move together, by the same float travel."""
+        return self.travel_cm * px_per_cm
 
 
 def constant_belt(ticks: int, fps: float, speed_cm_s: float) -> BeltTimeline:

@@ -20,7 +20,10 @@ minus the moment the object's centre truly crossed it) is measured over hundreds
 Cut-blob samples go through `BeltMotion.coarse_sample` as the tracker now passes them. Each
 error is split (cm, positive: the daemon believes the object further on, so fires early) into
 the mark (its detected centre against the truth's circle, over its views), the odometer's drift
-from its views to the last measured tick, and the extrapolation beyond that tick.
+from its views to the last measured tick, and the extrapolation beyond that tick. The plan error
+is also given over the objects through whose passage the loop never went STALL_S without a
+frame (a recording made on a loaded machine skips ticks; no estimator measures what no frame
+saw).
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ from daemon.sim.scenario import SimOptions, plan
 from daemon.timebase import Clocks
 from daemon.vision.belt import BeltMotion
 from daemon.vision.track import Tracker
+
+STALL_S = 0.2  # three frame intervals at 15 fps without a frame: the loop stalled
 
 
 def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
@@ -151,6 +156,7 @@ def replay(path: Path, coarse: bool = True) -> list[dict[str, float]]:
                 mt = belt.measured_t if belt.measured_t is not None else t
                 at_commit[c.track] = (c.on_s + valve + c.ms / 2000.0, jet, mt, belt.odometer(jet))
                 at_commit[c.track] += (belt.odometer(mt),)
+    stamps = np.unique([f[1] for f in d["frames"]])
     rows = []
     for tid, (arrival, jet, mt, odo_jet, odo_mt) in at_commit.items():
         ob = matched[tid]
@@ -160,7 +166,12 @@ def replay(path: Path, coarse: bool = True) -> list[dict[str, float]]:
         mark = offset - (mark_of[tid] - ob[1])
         extrap = (odo_jet - odo_mt) - (world(jet) - world(mt))
         v = float(speed[min(int(jet * o.fps), len(speed) - 1)])
-        rows.append({"track": tid, "err_ms": 1000.0 * (arrival - jet), "mark_cm": mark,
+        # The longest the loop went without a frame between the object's first view and its
+        # crossing: a loaded machine's stall, through which nothing was measured.
+        seen = stamps[(stamps >= d["finished"][tid][1][0][0]) & (stamps <= jet)]
+        stall = float(np.diff(seen).max()) if len(seen) >= 2 else 0.0
+        rows.append({"stall_s": stall, "track": tid, "err_ms": 1000.0 * (arrival - jet),
+                     "mark_cm": mark,
                      "drift_cm": e - extrap - mark, "extrap_cm": extrap,
                      "mark_ms": 1000.0 * mark / max(v, 1.0), "jet_s": jet})
     return rows
@@ -195,6 +206,9 @@ def main() -> None:
         print(f"{path}: {len(rows)} objects planned")
         print(f"  plan error |ms|          {_q([x['err_ms'] for x in rows])}")
         print(f"  the mark alone |ms|      {_q([x['mark_ms'] for x in rows])}")
+        calm = [x["err_ms"] for x in rows if x["stall_s"] <= STALL_S]
+        if calm:
+            print(f"  no stall > {STALL_S} s ({len(calm)}) {_q(calm)}")
         for k in ("mark_cm", "drift_cm", "extrap_cm"):
             x = np.asarray([row[k] for row in rows])
             print(f"  {k:10s} mean {x.mean():+.3f} sd {x.std():.3f} |p99| "

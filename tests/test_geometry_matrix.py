@@ -66,3 +66,21 @@ def test_labels_hold_on_the_reported_right_to_left_light_belt(tmp_path):
 @pytest.mark.parametrize("case", MATRIX, ids=lambda c: f"{c[0]}-{c[1]:g}fps-{c[2]:g}ppc-{c[3]:g}cm")
 def test_labels_hold_on_every_belt_geometry(tmp_path, case):
     _assert_labels_hold(_labels(tmp_path, case, seed=4))
+
+
+@pytest.mark.slow
+def test_one_track_and_a_label_per_object_on_a_slow_belt_at_90_fps(tmp_path):
+    """Large uniform parts on a belt at 7 cm/s seen at 90 fps (the real footage the issue
+    described): under a pixel a frame, so a one-frame speed sample is mostly the centre's pixel
+    steps. Before samples spanned several frames the odometer ran down to a stop and none of
+    the objects of this clip got a label."""
+    opts = SimOptions(minutes=1.0, seed=4, task=11, worker_error=0.0, fps=90.0,
+                      style="slow-large", speed_cm_s=7.0, width=320, height=240, px_per_cm=8.0,
+                      distance_cm=60.0, truth_edges=True)
+    simulate(tmp_path, opts)
+    scene = tmp_path / "scene.toml"
+    scene.write_text(scene.read_text() + "\n[learn]\nenabled = false\n")
+    run_replay(load_config(scene), tmp_path / "events.jsonl", progress=False)
+    s = score(load_truth(tmp_path / "truth.json"), read_events(tmp_path / "events.jsonl"))
+    assert s.labels.judged >= 4 and s.labels.correct == s.labels.judged, s.labels
+    assert s.one_track.exactly_one == s.one_track.objects and s.one_track.stray == 0, s.one_track

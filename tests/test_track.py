@@ -267,11 +267,14 @@ def test_an_object_cut_in_halves_for_its_whole_pass_stays_the_splitter_s_call():
 
 
 
-def _speed_samples(frames: list, speed: float, advance: bool) -> list[float]:
+def _speed_samples(frames: list, speed: float, advance: bool,
+                   quantum: float = 1.0) -> list[float]:
     """The speed samples a tracker gives over frames at 30 fps (advance: the belt estimate is
-    fed them, as in the pipeline)."""
+    fed them, as in the pipeline; quantum: the blob centre's step, which sets how many frames
+    a sample spans)."""
     belt = BeltMotion(speed)
-    tr = Tracker("anterior", TrackConfig(), BeltFrame("+x", PPC, 640, 480), belt)
+    tr = Tracker("anterior", TrackConfig(), BeltFrame("+x", PPC, 640, 480), belt,
+                 centre_quantum_px=quantum)
     samples: list[float] = []
     for f, blobs in enumerate(frames):
         up = tr.update(f, f / 30, blobs)
@@ -280,14 +283,20 @@ def _speed_samples(frames: list, speed: float, advance: bool) -> list[float]:
         samples += up.speed_samples
     return samples
 
-def test_a_merge_or_a_split_is_no_speed_sample():
+# Blob-centre quanta for which a sample spans one, two and three frames (37.5 cm/s at 12 px/cm
+# is 450 px/s; four quanta of it): a sample over several frames must not span a refused step.
+SPANS = pytest.mark.parametrize("quantum", [1.0, 8.0, 12.0], ids=["1-frame", "2-frame", "3-frame"])
+
+
+@SPANS
+def test_a_merge_or_a_split_is_no_speed_sample(quantum):
     # A 40 px object at 15 px per frame (37.5 cm/s); in frames 10..12 its blob takes in a
     # neighbour's 60 px behind it (the centre jumps back 30 px), then they part again.
     frames = []
     for f in range(24):
         x = 100 + 15 * f
         frames.append([box(x - 30, 240, 100, 40) if 10 <= f <= 12 else box(x, 240, 40, 40)])
-    samples = _speed_samples(frames, 37.5, advance=False)
+    samples = _speed_samples(frames, 37.5, advance=False, quantum=quantum)
     assert samples and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
 
 
@@ -306,7 +315,8 @@ def test_a_track_merged_into_a_neighbour_that_came_into_view_apart_is_no_piece_o
     assert len(finished) == 2 and all(s.same_as is None for s in finished)
 
 
-def test_a_touching_pair_cut_anew_is_no_speed_sample():
+@SPANS
+def test_a_touching_pair_cut_anew_is_no_speed_sample(quantum):
     # Two 40 px objects touching along the belt at 15 px per frame (37.5 cm/s). From frame 4
     # the splitter cuts the pair differently every other frame: a 10 px piece between them,
     # the rear one's blob 30 px (its centre 5 px back, within the area test's factor). Each
@@ -320,7 +330,7 @@ def test_a_touching_pair_cut_anew_is_no_speed_sample():
             frames.append([front, box(x - 45, 240, 30, 40), box(x - 25, 240, 10, 40)])
         else:
             frames.append([front, box(x - 40, 240, 40, 40)])
-    samples = _speed_samples(frames, 37.5, advance=True)
+    samples = _speed_samples(frames, 37.5, advance=True, quantum=quantum)
     assert len(samples) >= 6 and all(s == pytest.approx(37.5, abs=0.5) for s in samples)
 
 
@@ -362,3 +372,20 @@ def test_a_slow_belt_at_a_high_frame_rate_keeps_its_speed_though_centres_step_wh
         belt.advance(f / fps, up.speed_samples)
     assert belt.speed_cm_s == pytest.approx(speed, rel=0.02)
     assert belt.travel(1 / fps, 539 / fps) == pytest.approx(speed * 538 / fps, rel=0.02)
+
+
+@pytest.mark.parametrize("quantum", [8.0, 12.0], ids=["2-frame", "3-frame"])
+def test_a_sample_over_several_frames_starts_after_a_contact_changed(quantum):
+    # As above, but cut anew once for good: from frame 10 a 10 px piece lies between the pair
+    # and the rear blob is 30 px, its centre 5 px back. The one-frame sample across the change
+    # is refused; a sample spanning two or three frames must not reach back across it either.
+    frames = []
+    for f in range(30):
+        x = 100 + 15 * f
+        front = box(x, 240, 40, 40)
+        if f >= 10:
+            frames.append([front, box(x - 45, 240, 30, 40), box(x - 25, 240, 10, 40)])
+        else:
+            frames.append([front, box(x - 40, 240, 40, 40)])
+    samples = _speed_samples(frames, 37.5, advance=True, quantum=quantum)
+    assert len(samples) >= 6 and all(s == pytest.approx(37.5, abs=0.5) for s in samples)

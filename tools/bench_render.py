@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Milliseconds per frame for the simulator to draw one camera (docs/jets.md, "Sub-pixel
-travel"): the same belt and produce drawn at whole-pixel travel (the plain copy) and at
+travel"): the same belt and produce drawn at whole-pixel travel (the belt band a plain copy) and at
 sub-pixel travel (each sprite and the belt blended by area), alternately, in one process; the
 best round of each is printed last.
 
@@ -41,8 +41,9 @@ def main() -> None:
                   style.shading, style.max_radius_cm())
     cam = CameraRenderer("anterior", scene, scenario._rng(0, scenario._CAMERA["anterior"]),
                          style, True)
+    # Whole-pixel travel: the belt band is a plain copy (produce, laid at sub-pixel u_px, is
+    # blended either way). A fraction that never rounds away: the belt is blended too.
     whole = [float(x) for x in p.travel_px]
-    # A fraction that never rounds away, so every sprite in view and the belt are blended.
     sub = [x + 0.37 for x in whole]
     for k in range(len(whole)):  # sprites are built and cached on first sight: not timed
         cam.render(sub[k], 1.0)

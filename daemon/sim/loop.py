@@ -266,7 +266,6 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
     objs.sort(key=lambda o: o.mark_cm)
     marks = [o.mark_cm for o in objs]
     travel_cm = np.asarray(p.belt.travel_cm, dtype=float)
-    travel_px = p.travel_px
     drawn_at = p.travel_subpx  # the cameras' (sub-pixel) travel
     ticks = p.belt.ticks
     res = LoopResult(opts, objects=objs)
@@ -382,7 +381,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
                     and t - opened_for >= opts.change_after_open_s):
                 res.change_t, res.change_judged = t, gate.judged
                 for o in objs:
-                    if o.worker_px > travel_px[k]:
+                    if o.worker_px > drawn_at[k]:
                         scene.outcomes[o.id] = later[o.id]
                 if say is not None:
                     say(f"{_clock(t)}  the worker is told to pick kind {opts.change_to} instead")
@@ -420,7 +419,7 @@ def _run(opts: LoopOptions, sim: SimOptions, state_dir: Path, say: Callable[[str
     for o in objs:
         outcome = scene.outcomes[o.id]
         res.targets[o.id] = outcome.target
-        i = int(np.searchsorted(travel_px, o.worker_px))
+        i = int(np.searchsorted(drawn_at, o.worker_px))
         if i < ticks and i / opts.fps <= end and not o.jetted:
             res.worker_removed[o.id] = outcome.removed
             res.worker_t[o.id] = i / opts.fps

@@ -254,7 +254,7 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
         if track is None:  # never had its centre in a written frame
             continue
         out = p.outcomes[o.id]
-        worker_tick = int(np.searchsorted(p.travel_px, o.u_px + g.worker_px))
+        worker_tick = int(np.searchsorted(p.travel_subpx, o.u_px + g.worker_px))
         objects.append({
             "id": o.id,
             "kind": o.look.kind,
@@ -272,7 +272,7 @@ def _truth(opts: SimOptions, p: _Plan, tracks: dict[int, Track],
             "rolling": o.spin != 0.0,
             "lateral_cm": round((o.y_px - g.across_px / 2) / g.px_per_cm, 2),
             # When the anchor passes the anterior view centre and the worker (None: after the clip).
-            "t_anterior": round(int(np.searchsorted(p.travel_px, o.u_px)) / opts.fps, 3),
+            "t_anterior": round(int(np.searchsorted(p.travel_subpx, o.u_px)) / opts.fps, 3),
             "t_worker": round(worker_tick / opts.fps, 3) if worker_tick < p.belt.ticks else None,
         })
     return {

@@ -482,8 +482,11 @@ class Tracker:
         return a.area / self.AREA_FACTOR <= b.area <= a.area * self.AREA_FACTOR
 
     def _sample_start(self, track: Track) -> Observation | None:
-        """The latest clean view at least sample_s before the track's last one."""
-        latest = track.obs[-1].t - self.sample_s + 1e-9
+        """The latest clean view at least sample_s before the track's last one, give or take
+        half a frame: so sample_s rounds to whole frames, and where it is under one frame a
+        sample spans one frame whatever the capture stamps' jitter."""
+        obs = track.obs
+        latest = obs[-1].t - self.sample_s + 0.5 * (obs[-1].t - obs[-2].t)
         for i in range(len(track.obs) - 2, track.clean_from - 1, -1):
             if track.obs[i].t <= latest:
                 return track.obs[i]

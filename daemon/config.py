@@ -158,6 +158,13 @@ class LearnConfig:
     jitter_scale: float = 0.05
     jitter_shift: float = 0.03
     jitter_gain: float = 0.05
+    # That share of training crops blended with another crop of the same label
+    # (daemon/learn/augment.py mix_within_class): a label that holds by construction, and a
+    # defect seen fainter than it was labelled. 0 turns it off.
+    mix_within_class: float = 0.0
+    # The detail input's local mean is a Gaussian of sigma = input_size / detail_span
+    # (daemon/learn/net.py ColourInput): 6 px at 48.
+    detail_span: float = 8.0
     # What the fully connected layers see of the last convolution (daemon/learn/net.py HEADS):
     # "flat" its pooled map; "flat+max" also each channel's maximum anywhere; "flat+anomaly" also
     # a learnt score's maximum anywhere, added to the removed logit.
@@ -518,6 +525,9 @@ def _learn(t: Table) -> LearnConfig:
         jitter_scale=t.getfloat("jitter_scale", d.jitter_scale, minval=0.0, maxval=0.5),
         jitter_shift=t.getfloat("jitter_shift", d.jitter_shift, minval=0.0, maxval=0.25),
         jitter_gain=t.getfloat("jitter_gain", d.jitter_gain, minval=0.0, maxval=0.5),
+        mix_within_class=t.getfloat("mix_within_class", d.mix_within_class, minval=0.0,
+                                    maxval=1.0),
+        detail_span=t.getfloat("detail_span", d.detail_span, minval=2.0, maxval=64.0),
         head=t.getstr("head", d.head, choices=HEADS),
         dropout=t.getfloat("dropout", d.dropout, minval=0.0, maxval=0.9),
         label_smoothing=t.getfloat("label_smoothing", d.label_smoothing, minval=0.0, maxval=0.5),

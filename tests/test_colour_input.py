@@ -202,3 +202,21 @@ def test_a_bad_value_exits_78_naming_the_key(tmp_path: Path) -> None:
     assert r.returncode == 78, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "learn.input_colour" in r.stderr
     assert "hsv" in r.stderr
+
+
+def test_the_detail_span_is_the_blurs_and_a_checkpoint_for_another_is_refused(
+        tmp_path: Path) -> None:
+    """[learn] detail_span sets the local mean's sigma (side / span); it changes no tensor's
+    shape, so the checkpoint's shape must tell the nets apart. The old span's checkpoints keep
+    their old shape and load."""
+    crops = fruit(np.random.default_rng(2), 2, spotted=True)
+    x = torch.from_numpy(to_nchw(crops))
+    with torch.no_grad():
+        wide, narrow = (ColourInput("detail", SIZE, span)(x) for span in (8.0, 16.0))
+    assert float((wide - narrow).abs().max()) > 0.05
+    trainer = trained(tmp_path, "rgb+detail", steps=2)
+    trainer.save_checkpoint()
+    assert len(trainer._shape()) == 7  # the shape as it was before the key existed
+    with pytest.raises(CheckpointError, match="shape"):
+        Trainer(replace(trainer.cfg, detail_span=12.0), tmp_path).load_checkpoint()
+    assert Trainer(replace(trainer.cfg), tmp_path).load_checkpoint()

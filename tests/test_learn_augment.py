@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from daemon.config import LearnConfig
-from daemon.learn.augment import Jitter, jitter
+from daemon.learn.augment import Jitter, jitter, mix_within_class
 from daemon.learn.net import ProduceNet
 from daemon.learn.trainer import CheckpointError, Trainer
 from daemon.serve.preprocess import to_nchw
@@ -138,3 +138,39 @@ def test_a_bad_value_exits_78_naming_the_key(tmp_path: Path, line: str, key: str
                        timeout=60)
     assert r.returncode == 78, r.stderr
     assert r.stderr.strip().count("\n") == 0 and key in r.stderr
+
+
+def test_mixing_within_a_class_blends_only_same_label_crops_inside_the_own_object() -> None:
+    """mix_within_class: each crop is lam * own + (1 - lam) * another of its label, lam in
+    [0.5, 1), only where both objects are; so a sound crop never takes on a defect, the black
+    padding stays black, and share 0 changes nothing."""
+    n = 12
+    x = torch.zeros(n, 3, 8, 8)
+    x[:, :, 1:7, 1:7] = 10.0  # every object covers the middle
+    x[0, :, 0, :] = 50.0  # the first object alone reaches the top row
+    value = 100.0 * torch.arange(n, dtype=torch.float32) + 5.0
+    x[:, :, 3, 3] = value[:, None]
+    y = torch.tensor([0, 1] * (n // 2))
+    rng = np.random.default_rng(4)
+    out = mix_within_class(x, y, rng, 1.0)
+    mixed = out[:, 0, 3, 3]
+    for i in range(n):
+        same = value[y == y[i]]
+        # a convex blend of the own value and one of its class's, at least half its own
+        lam = [(float(mixed[i]) - float(v)) / (float(value[i]) - float(v))
+               for v in same if v != value[i]]
+        assert any(0.5 <= w < 1.0 + 1e-6 for w in lam), i
+    assert not torch.equal(out, x)  # it did something
+    assert torch.equal(out[:, :, 7, :], x[:, :, 7, :])  # padding stays black
+    assert torch.equal(out[:, :, 0, :], x[:, :, 0, :])  # where only the own object is: it
+    rng = np.random.default_rng(4)
+    assert torch.equal(mix_within_class(x, y, rng, 0.0), x)
+
+
+def test_the_trainer_mixes_its_batches_only_when_asked(tmp_path: Path) -> None:
+    plain = trained(tmp_path / "a", steps=5)
+    mixed = trained(tmp_path / "b", steps=5, mix_within_class=0.5)
+    again = trained(tmp_path / "c", steps=5, mix_within_class=0.5)
+    w = [t.net.features[0].weight.detach() for t in (plain, mixed, again)]
+    assert not torch.equal(w[0], w[1])
+    assert torch.equal(w[1], w[2])

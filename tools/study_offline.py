@@ -18,6 +18,7 @@ what the net fits against what it generalises. tools/learn_ceiling.py matches tr
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -34,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from learn_ceiling import track_objects
 
-    from daemon.learn.augment import Jitter, jitter
+    from daemon.learn.augment import Jitter, jitter, mix_within_class
     from daemon.learn.net import build_net
     from daemon.learn.recording import LABEL, load_recording
     from daemon.learn.study import describe, learn_config
@@ -51,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="what a jitter turn brings in at the corners (the learner: zeros)")
     p.add_argument("--tta", action="store_true",
                    help="judge each crop as the mean p of its four flips")
+    p.add_argument("--average", action="store_true",
+                   help="judge the weight average at the settings' average_decay, as served")
     p.add_argument("--train-share", type=float, default=0.67)
     p.add_argument("--train-start", type=float, default=0.0)
     a = p.parse_args(argv)
@@ -82,14 +85,28 @@ def main(argv: list[str] | None = None) -> int:
     prior = float((y == 1).float().mean())
     shift = float(np.log(prior / (1 - prior)))
 
+    # The served net: the weights' moving average, warmed up as the trainer's _update_average.
+    avg = copy.deepcopy(net) if a.average and cfg.average_decay > 0 else None
+
+    def update_average(n: int) -> None:
+        if avg is None:
+            return
+        d = min(cfg.average_decay, (1 + n) / (10 + n))
+        with torch.no_grad():
+            for pa, pw in zip(avg.parameters(), net.parameters(), strict=True):
+                pa.lerp_(pw, 1.0 - d)
+            for ba, bw in zip(avg.buffers(), net.buffers(), strict=True):
+                ba.copy_(bw)
+
     def judge(lo: int, hi: int, against: str) -> str:
+        judged = avg if avg is not None else net
         net.eval()
         tally: dict[str, int] = {"tp": 0, "tn": 0, "fp": 0, "fn": 0}
         with torch.no_grad():
             for i in range(lo, hi):
                 xi = torch.from_numpy(to_nchw(crops[i]))
                 views = [xi, xi.flip(3), xi.flip(2), xi.flip(2).flip(3)] if a.tta else [xi]
-                z = net(torch.cat(views))
+                z = judged.eval()(torch.cat(views))
                 m = (z[:, 1] - z[:, 0]).numpy() + shift
                 said = float(np.mean(1 / (1 + np.exp(-m)))) >= 0.5
                 obj: dict[str, Any] = labels[i][2]
@@ -105,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     net.train()
     done = 0
     cpu = 0.0
-    extra = "".join(f" {k}" for k in ("transpose", "tta") if getattr(a, k))
+    extra = "".join(f" {k}" for k in ("transpose", "tta", "average") if getattr(a, k))
     extra += f" padding={a.padding}" if a.padding != "zeros" else ""
     print(f"{describe(cfg, rec.meta['learn'])}{extra}: train "
           f"{n_train - first} tracks ({len(y)} crops), test {len(labels) - n_train}")
@@ -123,11 +140,14 @@ def main(argv: list[str] | None = None) -> int:
                 xb = torch.where(f[:, None, None, None], xb.transpose(2, 3), xb)
             if jit.active:
                 xb = jitter(xb, jrng, jit)
+            if cfg.mix_within_class:
+                xb = mix_within_class(xb, y[idx], jrng, cfg.mix_within_class)
             loss = torch.nn.functional.cross_entropy(net(xb), y[idx],
                                                      label_smoothing=cfg.label_smoothing)
             opt.zero_grad()
             loss.backward()
             opt.step()
+            update_average(done)
             done += 1
         cpu += time.thread_time() - t0
         print(f"  {done} steps ({done * cfg.batch / len(y):.1f} epochs, {1000 * cpu / done:.1f} "

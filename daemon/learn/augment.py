@@ -56,3 +56,28 @@ def jitter(x: torch.Tensor, rng: np.random.Generator, j: Jitter) -> torch.Tensor
         g = torch.from_numpy(np.exp(bright + balance)).to(x.dtype)
         x = (x * g[:, :, None, None]).clamp(max=255.0)
     return x
+
+
+def mix_within_class(x: torch.Tensor, y: torch.Tensor, rng: np.random.Generator,
+                     share: float) -> torch.Tensor:
+    """That share of the crops blended with another crop of the same label in the batch:
+    lam * own + (1 - lam) * other, lam within [0.5, 1), where both objects are (elsewhere the
+    own crop stays, so no black padding darkens it and the mask is the own crop's). Two sound
+    surfaces blended hold no defect, and a defect blended at half strength or more is still one
+    (a fainter one: the pale, low-contrast bruises are what the net misses), so the label holds
+    by construction; what the net can no longer do is memorise a crop."""
+    n = x.shape[0]
+    labels = y.numpy()
+    other = np.arange(n)
+    for c in np.unique(labels):
+        idx = np.flatnonzero(labels == c)
+        other[idx] = idx[rng.permutation(len(idx))]
+    pick = rng.random(n) < share
+    lam = rng.uniform(0.5, 1.0, n)
+    lam = np.where(pick & (other != np.arange(n)), lam, 1.0)
+    if (lam == 1.0).all():
+        return x
+    xo = x[torch.from_numpy(other)]
+    both = (x.amax(dim=1, keepdim=True) > 0) & (xo.amax(dim=1, keepdim=True) > 0)
+    w = torch.from_numpy(lam).to(x.dtype)[:, None, None, None]
+    return torch.where(both, w * x + (1.0 - w) * xo, x)

@@ -42,11 +42,11 @@ class ColourInput(nn.Module):
     SCALE = 4.0 / 255.0  # a departure of 32 levels is 0.5, the spread of the rgb input
     DETAIL_SPAN = 8.0  # the local mean's sigma is the crop's side over this: 6 px at 48
 
-    def __init__(self, mode: str, size: int = 48) -> None:
+    def __init__(self, mode: str, size: int = 48, span: float = DETAIL_SPAN) -> None:
         super().__init__()
         self.mode = mode
         self.channels = 3 if mode in ("rgb", "centred", "detail") else 6
-        sigma = size / self.DETAIL_SPAN
+        sigma = size / span
         offset = torch.arange(size, dtype=torch.float32)
         offset = offset[:, None] - offset[None, :]
         taps = torch.exp(-0.5 * (offset / sigma) ** 2) * (offset.abs() <= int(3 * sigma))
@@ -87,9 +87,10 @@ class ProduceNet(nn.Module):
     def __init__(
         self, size: int, kernel: int, conv1: int, conv2: int, fc: int, global_pool: bool = False,
         colour: str = "rgb", head: str = "flat", dropout: float = 0.0,
+        detail_span: float = ColourInput.DETAIL_SPAN,
     ) -> None:
         super().__init__()
-        self.colour = ColourInput(colour, size)
+        self.colour = ColourInput(colour, size, detail_span)
         if head not in HEADS:
             raise ValueError(f"head {head!r} is not one of {HEADS}")
         self.head = head
@@ -134,4 +135,4 @@ class ProduceNet(nn.Module):
 
 def build_net(cfg: LearnConfig) -> ProduceNet:
     return ProduceNet(cfg.input_size, cfg.kernel, cfg.conv1, cfg.conv2, cfg.fc, cfg.global_pool,
-                      cfg.input_colour, cfg.head, cfg.dropout)
+                      cfg.input_colour, cfg.head, cfg.dropout, cfg.detail_span)

@@ -24,7 +24,7 @@ from torch import nn
 
 from daemon.config import COLOUR_INPUTS, HEADS, LearnConfig
 from daemon.errors import DataError
-from daemon.learn.augment import Jitter, jitter
+from daemon.learn.augment import Jitter, jitter, mix_within_class
 from daemon.learn.export import parity, to_onnx
 from daemon.learn.memory import TrainingMemory
 from daemon.learn.net import ProduceNet, build_net
@@ -40,6 +40,7 @@ MEMORY = "memory.pt"
 CHECKPOINT_FORMAT = 2
 KEEP_SET_ASIDE = 3  # unusable checkpoints kept for a person to look at
 PRIOR_WINDOW = 500  # labels (and steps) over which the class mixes are measured
+OLD_DETAIL_SPAN = 8.0  # the detail input's span before [learn] detail_span existed
 PLATT_WINDOW = 300  # objects whose prequential margins the Platt fit uses (about 5 min of belt)
 PLATT_MIN = 40  # objects, of both classes, before the fit replaces the prior shift
 RIDGE = 1.0  # weight of the Platt fit's pull towards the identity, in objects
@@ -117,8 +118,10 @@ class Trainer:
             x = self._flip(x)
         if self.jitter.active:
             x = jitter(x, self.rng, self.jitter)
-        x = x.contiguous(memory_format=torch.channels_last)
         y = torch.from_numpy(labels)
+        if self.cfg.mix_within_class:
+            x = mix_within_class(x, y, self.rng, self.cfg.mix_within_class)
+        x = x.contiguous(memory_format=torch.channels_last)
         self.batch_mix.append(float(labels.mean()))
         self.net.train()
         self.optimiser.zero_grad(set_to_none=True)
@@ -253,12 +256,15 @@ class Trainer:
         # The colour input joins the shape only when it is not plain rgb, so checkpoints written
         # before input_colour existed (all rgb) still resume under input_colour = "rgb"; under
         # the default they are refused as another net's (docs/learning.md, "The colour input").
-        colour = COLOUR_INPUTS.index(c.input_colour)
-        head = HEADS.index(c.head)
-        # Likewise the head, after the colour, only when it is not the paper's.
-        if head:
-            return shape + (colour, head)
-        return shape + (colour,) if colour else shape
+        # Likewise the head after it, and the detail input's span (in tenths) after that, each
+        # only when it or one after it is not the old value: the detail's blur changes what the
+        # net sees without changing a tensor's shape, so only this tells the two nets apart.
+        span = c.detail_span if "detail" in c.input_colour else OLD_DETAIL_SPAN
+        extra = [COLOUR_INPUTS.index(c.input_colour), HEADS.index(c.head), round(10 * span)]
+        old = [0, 0, round(10 * OLD_DETAIL_SPAN)]
+        while extra and extra[-1] == old[len(extra) - 1]:
+            extra.pop()
+        return shape + tuple(extra)
 
     def save_checkpoint(self, memory: bool = True) -> list[Path]:
         """Weights, optimiser, counters, random state and the iota buffer in checkpoint.pt (a
@@ -334,7 +340,7 @@ class Trainer:
                 f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool"
                 "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail"
-                "[, head: 1 flat+max, 2 flat+anomaly]])"
+                "[, head: 1 flat+max, 2 flat+anomaly[, detail_span x 10]]])"
             )
         try:
             self.net.load_state_dict(ck["net"])

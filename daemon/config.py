@@ -160,10 +160,12 @@ class LearnConfig:
     jitter_gain: float = 0.05
     # That share of training crops blended with another crop of the same label
     # (daemon/learn/augment.py mix_within_class): a label that holds by construction, and a
-    # defect seen fainter than it was labelled. 0 turns it off.
+    # defect seen fainter than it was labelled. 0 turns it off: 0.5 fitted less offline without
+    # generalising better (docs/learning.md, eighth pass).
     mix_within_class: float = 0.0
     # The detail input's local mean is a Gaussian of sigma = input_size / detail_span
-    # (daemon/learn/net.py ColourInput): 6 px at 48.
+    # (daemon/learn/net.py ColourInput): 6 px at 48. 12 gained offline and lost prequentially
+    # (it shows harmless small marks as sharply as small bruises; eighth pass).
     detail_span: float = 8.0
     # What the fully connected layers see of the last convolution (daemon/learn/net.py HEADS):
     # "flat" its pooled map; "flat+max" also each channel's maximum anywhere; "flat+anomaly" also

@@ -1,4 +1,8 @@
+import json
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from daemon.vision.belt import BeltFrame, BeltMotion
 from daemon.vision.marks import BeltMarks, MarkFilter, Signature
@@ -132,3 +136,18 @@ def test_tracks_that_die_undecided_are_not_kept_for_ever():
     for tid in range(5000):  # specks: each a track of its own that never emits a detection
         f.detections(TrackUpdate(blob_tracks=[tid]), [speck])
     assert len(f._chroma) <= 256
+
+
+def test_a_chance_cluster_of_votes_where_votes_are_dense_is_no_loop():
+    # The votes a 4-minute clip of tomatoes on an unmarked belt gathered (travel between alike
+    # produce, cm): 7 fall within 16.6 cm of 1655.8, 8 times the mean over the whole span, but
+    # short travels gather more votes than long ones, and the windows beside hold 1.4 each.
+    votes = json.loads((Path(__file__).parent / "data" / "marks" / "chance_votes.json").read_text())
+    marks = BeltMarks(view_cm=53.3)
+    marks._votes.extend(votes)
+    marks._loop()
+    assert marks.loop_cm is None
+    # The same votes with a belt's marks on top: 12 more at one travel are a loop.
+    marks._votes.extend([720.0 + 0.3 * k for k in range(12)])
+    marks._loop()
+    assert marks.loop_cm == pytest.approx(721.6, abs=2.0)

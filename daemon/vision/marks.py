@@ -53,6 +53,9 @@ MIN_LOOP_VIEWS = 2.0
 # votes evenly over every travel (more of them the longer it runs); a belt's marks stack on one.
 MIN_VOTES = 5
 OVER_CHANCE = 8.0
+# Windows' worth of travel beside a candidate loop (half on each side) whose votes measure the
+# chance level there (see `_loop`).
+NEIGHBOURHOOD = 5
 MEMORY = 600  # signatures kept: a few loops of a marked belt, hours of produce
 VOTES = 600
 # Tracks awaiting their verdict or their end: a view holds a handful; tracks that die young
@@ -142,6 +145,18 @@ class BeltMarks:
         i = int(np.argmax(support))  # the first of the best: the shortest travel
         span = max(float(votes[-1] - votes[0]), 2 * float(tol[i]))
         chance = len(votes) * 2 * float(tol[i]) / span
+        # Chance votes are not spread evenly: pairs a short travel apart are commoner than
+        # pairs far apart (memory reaches only so far back), so the votes beside the peak,
+        # not the mean over the span, say how many chance puts in its window. On a 4-minute
+        # clip of tomatoes with no marks at all, 7 votes in a window where the span's mean gave
+        # 0.8 made a "loop" of 16.6 m out of produce (the simulated belt's is 7.2 m), and a
+        # tomato alike to two others one and two such loops back was dropped as a mark; the
+        # five windows' worth beside it held 7, a chance level of 1.4.
+        v, t = float(votes[i]), float(tol[i])
+        beside = (int(np.searchsorted(votes, v + (NEIGHBOURHOOD + 1) * t, side="right"))
+                  - int(np.searchsorted(votes, v - (NEIGHBOURHOOD + 1) * t, side="left"))
+                  - int(support[i]))
+        chance = max(chance, beside / NEIGHBOURHOOD)
         if support[i] < max(MIN_VOTES, OVER_CHANCE * chance):
             return
         agree = votes[lo[i] : hi[i]]

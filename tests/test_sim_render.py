@@ -33,7 +33,8 @@ def test_an_object_moves_by_the_fraction_of_a_pixel_the_belt_moved():
     o = p.objects[0]
     drawn, empty, _ = _renderers([o])
     g = p.geometry
-    # Travel that puts the object mid-view, its own sub-pixel fraction taken off.
+    # Travel that puts the object mid-view (whole pixels: the object keeps its own fraction of
+    # u_px; the test looks only at how far it moves per step of travel).
     base = float(np.floor(o.u_px + g.view_offset_px("anterior") + g.along_px / 2))
     centroids, truth = [], []
     for f in (0.0, 0.25, 0.5, 0.75, 1.0):

@@ -142,7 +142,7 @@ class CameraRenderer:
         if frac < _WHOLE:
             band[:] = self.scene.belt.window(c0)
         else:
-            win = self.scene.belt.window(c0, extra=1)
+            win = self.scene.belt.window(c0, spare_columns=1)
             cv2.addWeighted(win[:, :-1], 1.0 - frac, win[:, 1:], frac, 0.0, dst=band)
         seen: list[Seen] = []
         for o in self.scene.in_range(travel_px, self._offset, self._offset + g.along_px):

@@ -124,10 +124,10 @@ class BeltStrip:
             sub = blob[ys - y : ye - y, :, None] * strength
             img[ys:ye, x : x + 2 * size] *= 1.0 + sub * (tint - 1.0)
 
-    def window(self, c0: int, extra: int = 0) -> U8Image:
-        """extra: columns beyond the view (1 for a sub-pixel blend of neighbours)."""
+    def window(self, c0: int, spare_columns: int = 0) -> U8Image:
+        """spare_columns: columns beyond the view (1 for a sub-pixel blend of neighbours)."""
         c = c0 % self.length
-        return self._strip[:, c : c + self._width + extra]
+        return self._strip[:, c : c + self._width + spare_columns]
 
 
 def _texture(kind: str, h: int, w: int, px_per_cm: float,

@@ -141,8 +141,10 @@ def test_a_hung_io_process_is_killed_by_the_heartbeat_and_replaced(
         hung = out.health()["io_pid"]
         os.kill(hung, signal.SIGSTOP)  # alive, holding its pipe, answering nothing
         try:
+            # ready: the new process has been through its first connect and all-off (its
+            # health reads connected between the two)
             assert wait_for(lambda: out.health().get("io_restarts") == 1
-                            and out.health()["connected"], 45)
+                            and out.health()["connected"] and out.health()["ready"], 45)
         finally:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(hung, signal.SIGCONT)

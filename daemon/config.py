@@ -22,6 +22,9 @@ Point = tuple[int, int]
 class BeltConfig:
     speed_cm_s: float = 50.0
     direction: str = "+x"
+    # Each camera also measures the belt's travel between frames from its texture, objects or
+    # none (daemon/vision/belt_flow.py): the odometer is then measured on an empty belt too.
+    texture_flow: bool = True
 
 
 @dataclass(frozen=True)
@@ -376,6 +379,7 @@ def _belt(t: Table) -> BeltConfig:
     cfg = BeltConfig(
         speed_cm_s=t.getfloat("speed_cm_s", 50.0, above=0.0, maxval=500.0),
         direction=t.getstr("direction", "+x", choices=DIRECTIONS),
+        texture_flow=t.getbool("texture_flow", True),
     )
     t.check_unused()
     return cfg

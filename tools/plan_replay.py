@@ -40,6 +40,7 @@ import numpy as np
 
 from daemon.jets.schedule import Schedule
 from daemon.jets.stage import JetStage
+from daemon.runtime.pipeline import Camera
 from daemon.sim.loop import LoopOptions, loop_config, run_loop
 from daemon.sim.scenario import SimOptions, plan
 from daemon.timebase import Clocks
@@ -54,6 +55,19 @@ def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
     finished: dict[int, Any] = {}
     decided: dict[int, float] = {}
     update, finish, predicted = Tracker.update, Tracker._finish, JetStage._predicted
+
+    def rec_measure_belt(self: Camera, belt: BeltMotion, t: float, update: Any) -> None:
+        # As Camera.measure_belt, but the flow is measured in every frame, for the record.
+        belt.advance(t, update.speed_samples)
+        v = None
+        if self.flow is not None and self.detector.grey is not None:
+            self.flow.see(self.detector.grey, t)
+            v = self.flow.measure()
+            if v is not None and not update.whole_views:
+                belt.advance(t, [v])
+        cam, t_frame, *rest = frames[-1]
+        assert (cam, t_frame) == (self.tracker.camera, t)
+        frames[-1] = (cam, t_frame, *rest[:2], v, update.whole_views)
 
     def rec_update(self: Tracker, frame: int, t: float, blobs: Any, crops: Any = None) -> Any:
         up = update(self, frame, t, blobs, crops)
@@ -78,6 +92,7 @@ def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
         decided[int(e["track"])] = t
 
     Tracker.update, Tracker._finish = rec_update, rec_finish  # type: ignore[method-assign]
+    Camera.measure_belt = rec_measure_belt  # type: ignore[method-assign]
     JetStage._predicted = rec_predicted  # type: ignore[method-assign]
     opts = LoopOptions(minutes=minutes, seed=seed, change_to=None, speed_changes=speed_changes)
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,7 +105,8 @@ def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
                      "recorded": time.strftime("%Y-%m-%d %H:%M")}, f)
 
 
-def replay(path: Path, coarse: bool = True) -> list[dict[str, float]]:
+def replay(path: Path, coarse: bool = True,
+           texture_flow: str = "without-whole-views") -> list[dict[str, float]]:
     with open(path, "rb") as f:
         d = pickle.load(f)
     o: LoopOptions = d["opts"]
@@ -136,16 +152,22 @@ def replay(path: Path, coarse: bool = True) -> list[dict[str, float]]:
     pending: list[tuple[float, int]] = []
     mark_of: dict[int, float] = {}
     at_commit: dict[int, tuple[float, float, float, float]] = {}
-    for cam, t, samples, obs in d["frames"]:
+    for cam, t, samples, obs, *flow_whole in d["frames"]:
         if cam == "anterior":
             for tid in ends.pop(round(t, 6), []):  # Tracker._summary, before this tick
                 tobs = d["finished"][tid][1]
                 views = [x for x in tobs if not x[3]] or tobs
                 mark_of[tid] = float(np.median([belt.odometer(x[0]) - x[1] for x in views]))
                 pending.append((d["decided"].get(tid, t + 0.3), tid))
-        if coarse and samples and not any(not x[4] and not x[5] for x in obs):  # cut only
+        whole = any(not x[4] and not x[5] for x in obs)
+        flow = flow_whole[0] if flow_whole else None
+        measured = flow_whole[1] if len(flow_whole) > 1 else bool(samples and whole)
+        if coarse and samples and not whole:  # cut only
             samples = [v for v in (belt.coarse_sample(t, s) for s in samples) if v is not None]
         belt.advance(t, samples)
+        if flow is not None and (texture_flow == "every-frame" or (
+                texture_flow == "without-whole-views" and not measured)):
+            belt.advance(t, [flow])  # as Camera.measure_belt
         for td, tid in [x for x in pending if x[0] <= t + 1e-9]:
             pending.remove((td, tid))
             ob = matched[tid]
@@ -194,6 +216,10 @@ def main() -> None:
     p = sub.add_parser("replay")
     p.add_argument("paths", type=Path, nargs="+")
     p.add_argument("--worst", type=int, default=0)
+    p.add_argument("--texture-flow", default="without-whole-views",
+                   choices=("without-whole-views", "every-frame", "off"),
+                   help="where the belt's texture flow counts (recordings made since it hold "
+                   "one in every frame): as the daemon has it, in every frame, or nowhere")
     p.add_argument("--raw-cut-samples", action="store_true",
                    help="cut blobs' samples at their value, as before BeltMotion.coarse_sample "
                    "(only for recordings made before it: later ones hold them weighed)")
@@ -202,7 +228,7 @@ def main() -> None:
         record(a.out, a.minutes, a.seed, a.speed_changes)
         return
     for path in a.paths:
-        rows = replay(path, coarse=not a.raw_cut_samples)
+        rows = replay(path, coarse=not a.raw_cut_samples, texture_flow=a.texture_flow)
         print(f"{path}: {len(rows)} objects planned")
         print(f"  plan error |ms|          {_q([x['err_ms'] for x in rows])}")
         print(f"  the mark alone |ms|      {_q([x['mark_ms'] for x in rows])}")

@@ -99,7 +99,7 @@ def run_detect(
             drawn: list = []
             if blobs is not None:
                 update = view.tracker.update(frame.index, frame.t, blobs)
-                belt.advance(frame.t, update.speed_samples)
+                view.measure_belt(belt, frame.t, update)
                 kept = view.marks.detections(update, blobs)
                 for e in kept:
                     writer_events.write(e)

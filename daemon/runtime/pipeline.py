@@ -22,10 +22,11 @@ from daemon.observe import Label, Observer
 from daemon.sources.source import Frame
 from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
+from daemon.vision.belt_flow import BeltFlow, band_of
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
 from daemon.vision.marks import MarkFilter
-from daemon.vision.track import Tracker, TrackSummary
+from daemon.vision.track import Tracker, TrackSummary, TrackUpdate
 
 CAMERAS = ("anterior", "posterior")
 # A posterior gap longer than this (camera unplugged and reopened, or stalled) makes its span of
@@ -39,6 +40,22 @@ class Camera:
     detector: Detector
     tracker: Tracker
     marks: MarkFilter
+    flow: BeltFlow | None = None
+
+    def measure_belt(self, belt: BeltMotion, t: float, update: TrackUpdate) -> None:
+        """The tick at t into the odometer: the tracks' samples, and where no whole view
+        measured this frame, the belt's travel since this camera's last frame from its texture
+        (it then replaces cut blobs' samples, BeltMotion.advance). Only there: where whole
+        views are, they measure the belt as well, and the flow's cost is saved (on the twin
+        with speed changes the flow in every frame gave a worse median plan, docs/clock.md)."""
+        belt.advance(t, update.speed_samples)
+        if self.flow is None or self.detector.grey is None:
+            return
+        self.flow.see(self.detector.grey, t)
+        if not update.whole_views:
+            v = self.flow.measure()
+            if v is not None:
+                belt.advance(t, [v])
 
 
 def build_camera(
@@ -53,6 +70,7 @@ def build_camera(
     belt: BeltMotion,
     ids: Iterator[int] | None = None,
     keep_crops: int = 8,
+    texture_flow: bool = True,
 ) -> Camera:
     """One camera's detector and tracker, for an image of `size` (w, h): the same for the
     two-camera pipeline and for `vegbot detect`."""
@@ -61,7 +79,12 @@ def build_camera(
     detector = Detector(detect, (w, h), roi, px_per_cm, direction)
     tracker = Tracker(name, track, geom, belt, ids, keep_crops,
                       centre_quantum_px=1.0 / detect.scale)
-    return Camera(geom, detector, tracker, MarkFilter(geom, belt))
+    flow = None
+    if texture_flow:
+        band = band_of(detector.roi_mask)
+        if band is not None:
+            flow = BeltFlow(band, geom.axis, px_per_cm * detect.scale)
+    return Camera(geom, detector, tracker, MarkFilter(geom, belt), flow)
 
 
 def build_pipeline(
@@ -158,6 +181,7 @@ class Pipeline:
             belt=self.belt,
             ids=self._ids,
             keep_crops=self.cfg.crops.per_track,
+            texture_flow=self.cfg.belt.texture_flow,
         )
         self.cameras[name] = cam
         if name == "posterior":
@@ -183,7 +207,7 @@ class Pipeline:
             size = self.cfg.crops.size
             crops = [None if b.clipped else crop_object(frame.image, b, size) for b in blobs]
         update = cam.tracker.update(frame.index, t, blobs, crops)
-        self.belt.advance(t, update.speed_samples)
+        cam.measure_belt(self.belt, t, update)
         detections = cam.marks.detections(update, blobs)
         out = Output(events=list(detections))
         self.detections[name] += len(detections)

@@ -144,6 +144,7 @@ class Detector:
         self._free: np.ndarray | None = None  # this frame's belt pixels, for the shadow ring
         self._ring_px = RING_CM * px_per_cm * self._sx
         self.stats = DetectStats()
+        self.grey: np.ndarray | None = None  # the last frame, downscaled, grey, gain applied
 
     def _roi_mask(self, roi: tuple[Point, ...] | None) -> np.ndarray:
         w, h = self.small_size
@@ -172,6 +173,7 @@ class Detector:
             if abs(gain - 1.0) > 0.01:
                 small = cv2.convertScaleAbs(small, alpha=gain)
                 grey = cv2.convertScaleAbs(grey, alpha=gain)
+        self.grey = grey  # the belt's texture flow reads it (daemon/vision/belt_flow.py)
         fg = self.mog.apply(small, learningRate=-1 if learn else 0)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)

@@ -116,6 +116,8 @@ class TrackUpdate:
     detections: list[DetectionEvent] = field(default_factory=list)
     finished: list[TrackSummary] = field(default_factory=list)
     speed_samples: list[float] = field(default_factory=list)
+    # Whether speed_samples are whole views' (not cut blobs' weighed ones, not none at all).
+    whole_views: bool = False
     # The association, per blob of this frame (same order): the id of the track it joined or
     # started, or None when that track ended with this frame.
     blob_tracks: list[int | None] = field(default_factory=list)
@@ -238,6 +240,7 @@ class Tracker:
                 continue
             out.speed_samples += whole
             edge_samples += edge
+        out.whole_views = bool(out.speed_samples)
         if not out.speed_samples:
             # An object cut by the edge of the view tells the speed by its own edge only: the
             # box of a cut blob turns and grows as more of it shows (on the twin such samples

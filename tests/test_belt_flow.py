@@ -10,7 +10,7 @@ import pytest
 from daemon.config import DetectConfig, TrackConfig
 from daemon.runtime.pipeline import build_camera
 from daemon.vision.belt import BeltMotion
-from daemon.vision.belt_flow import BeltFlow, band_of
+from daemon.vision.belt_flow import CALIBRATE_EVERY, MIN_PAIRS, WARMUP, BeltFlow, band_of
 from daemon.vision.track import TrackUpdate
 
 FPS = 15.0
@@ -53,12 +53,12 @@ def _speeds(flow: BeltFlow, frames: list[np.ndarray]) -> list[float | None]:
 
 @pytest.mark.parametrize("step_px", [3.25, 7.5, 12.75])
 def test_a_textured_belt_gives_its_speed_to_a_fraction_of_a_pixel(step_px: float) -> None:
-    tex = _texture(1, W + 40 * 13 + 10)
+    tex = _texture(1, W + 40 * 13 + 10)  # 40 frames of 12.75 px at most
     flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
     got = _speeds(flow, [_frame(tex, k * step_px) for k in range(40)])
     true = step_px / 3.0 * FPS
-    measured = [v for v in got[2:] if v is not None]
-    assert len(measured) == len(got) - 2  # every pair after the first two
+    measured = [v for v in got[WARMUP + 1:] if v is not None]
+    assert len(measured) == len(got) - WARMUP - 1  # every pair after the warm-up
     err_px = np.abs(np.asarray(measured) - true) * 3.0 / FPS
     assert np.median(err_px) < 0.05 and err_px.max() < 0.15
 
@@ -73,19 +73,19 @@ def test_what_does_not_move_is_not_the_belt() -> None:
     flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
     got = _speeds(flow, [_frame(tex, k * 5.5, static=static) for k in range(60)])
     true = 5.5 / 3.0 * FPS
-    late = [v for v in got[10:] if v is not None]
-    assert len(late) >= 45
+    late = [v for v in got[WARMUP + 1:] if v is not None]
+    assert len(late) == len(got) - WARMUP - 1
     assert np.median(np.abs(np.asarray(late) - true)) < 0.05 * 5.5 / 3.0 * FPS / 5.5
 
 
 def test_a_stopped_belt_and_a_plain_belt_give_no_sample_never_a_stop() -> None:
-    tex = _texture(3, W + 20 * 6 + 10)
+    tex = _texture(3, W + 40 * 6 + 10)
     flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
-    moving = [_frame(tex, k * 6.0) for k in range(20)]
+    moving = [_frame(tex, k * 6.0) for k in range(40)]
     stopped = [moving[-1]] * 20
     got = _speeds(flow, moving + stopped)
-    assert all(v is not None and v > 0 for v in got[2:20])
-    assert all(v is None for v in got[21:])
+    assert all(v is not None and v > 0 for v in got[WARMUP + 1:40])
+    assert all(v is None for v in got[41:])
     plain = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
     rng = np.random.default_rng(4)
     # A plain belt: nothing but the sensor's noise, fresh in every frame.
@@ -104,12 +104,12 @@ def test_a_shift_too_small_to_believe_gives_no_sample_not_a_flank() -> None:
 
 @pytest.mark.parametrize(("direction", "axis"), [("-x", (-1.0, 0.0)), ("+y", (0.0, 1.0))])
 def test_speed_is_along_the_direction_of_travel(direction: str, axis: tuple[float, float]) -> None:
-    tex = _texture(6, W + 30 * 5 + 10)
+    tex = _texture(6, W + 40 * 5 + 10)
     size = (W, H) if direction == "-x" else (H, W)
     flow = BeltFlow((0, 0, *size), axis, px_per_cm=3.0)
-    got = _speeds(flow, [_frame(tex, k * 5.0, direction) for k in range(30)])
-    measured = [v for v in got[2:] if v is not None]
-    assert len(measured) >= 25
+    got = _speeds(flow, [_frame(tex, k * 5.0, direction) for k in range(40)])
+    measured = [v for v in got[WARMUP + 1:] if v is not None]
+    assert len(measured) >= 18
     assert np.median(measured) == pytest.approx(5.0 / 3.0 * FPS, rel=0.01)
 
 
@@ -122,70 +122,102 @@ def test_band_of_a_region_of_interest() -> None:
     assert band_of(mask) is None
 
 
-def _camera_over_an_empty_belt(texture_flow: bool) -> tuple[BeltMotion, float]:
-    """An empty textured belt at 50 cm/s, seen by one camera of the pipeline for 3 s."""
-    ppc = 6.0
-    belt = BeltMotion(50.0)
-    cam = build_camera("anterior", (2 * W, 2 * H), detect=DetectConfig(), track=TrackConfig(),
-                       direction="+x", px_per_cm=ppc, roi=None, belt=belt,
-                       texture_flow=texture_flow)
-    step = 50.0 / FPS * ppc / 2  # downscaled pixels a frame: 10
-    tex = _texture(7, W + int(45 * step) + 10)
-    for k in range(45):
-        small = _frame(tex, k * step)
-        image = cv2.cvtColor(cv2.resize(small, (2 * W, 2 * H), interpolation=cv2.INTER_LINEAR),
-                             cv2.COLOR_GRAY2BGR)
-        t = k / FPS
-        blobs = cam.detector.detect(image)
-        cam.measure_belt(belt, t, cam.tracker.update(k, t, blobs))
-    return belt, 44 / FPS
+CALIBRATION = CALIBRATE_EVERY * MIN_PAIRS + 20  # frames of whole views that calibrate it
 
 
-def test_an_empty_belt_keeps_the_odometer_measured() -> None:
-    belt, last = _camera_over_an_empty_belt(texture_flow=True)
-    assert belt.measured_t == pytest.approx(last)
-    assert belt.odometer(last) == pytest.approx(50.0 * last, rel=0.01)
-    blind, _ = _camera_over_an_empty_belt(texture_flow=False)
-    assert blind.measured_t is None  # without it, nothing measured the empty belt
-
-
-def _ramp_seen_by_cut_blobs(texture_flow: bool) -> tuple[float, float, int, int]:
-    """Whole views at 50 cm/s for 10 frames, then 40 frames in which only cut blobs are in view
-    (their samples scatter, as on the twin) while the belt slows to 35 cm/s. Returns the
-    odometer's error at the end (cm), the true travel, and how many frames the flow was asked
-    to measure, of how many it saw."""
+def _drive(speeds: list[float], whole_until: int, *, texture_flow: bool = True,
+           scale: float = 1.0, after: str = "empty") -> tuple[BeltMotion, float, int]:
+    """One camera of the pipeline over a textured belt moving at speeds[k] (cm/s on the belt
+    plane, 6 px/cm) in frame k. Until whole_until the tracks' whole views measure it, in their
+    own units: `scale` times the belt plane's (the tops of produce). After it the view is
+    empty, or holds only cut blobs whose samples scatter as on the twin. Returns the belt, the
+    true travel in the tracks' units, and how many frames the flow was asked to measure."""
     belt = BeltMotion(50.0)
     cam = build_camera("anterior", (2 * W, 2 * H), detect=DetectConfig(), track=TrackConfig(),
                        direction="+x", px_per_cm=6.0, roi=None, belt=belt,
                        texture_flow=texture_flow)
     rng = np.random.default_rng(9)
-    speeds = [50.0] * 10 + list(np.linspace(50.0, 35.0, 20)) + [35.0] * 20
     tex = _texture(8, W + int(sum(speeds) / FPS * 3.0) + 20)
     travel_px, asked = 0.0, 0
     for k, v in enumerate(speeds):
         if k:
             travel_px += v / FPS * 3.0  # downscaled px: 3 px/cm
         t = k / FPS
-        cam.detector.grey = _frame(tex, round(travel_px * UP) / UP)  # what detect leaves
-        whole = k < 10
-        if whole:
-            update = TrackUpdate(speed_samples=[v], whole_views=True)
-        else:  # as the tracker hands a cut blob's sample on (Tracker.update)
-            cut = belt.coarse_sample(t, v + float(rng.normal(0.0, 10.0)))
+        small = _frame(tex, round(travel_px * UP) / UP)
+        cam.detector.detect(cv2.cvtColor(cv2.resize(small, (2 * W, 2 * H)), cv2.COLOR_GRAY2BGR))
+        if k < whole_until:
+            update = TrackUpdate(speed_samples=[scale * v], whole_views=True)
+        elif after == "cut":  # as the tracker hands a cut blob's sample on (Tracker.update)
+            cut = belt.coarse_sample(t, scale * v + float(rng.normal(0.0, 10.0)))
             update = TrackUpdate(speed_samples=[] if cut is None else [cut])
-        seen = 0 if cam.flow is None else cam.flow.measured + cam.flow.refused
+        else:
+            update = TrackUpdate()
+        before = 0 if cam.flow is None else cam.flow.measured + cam.flow.refused
         cam.measure_belt(belt, t, update)
         if cam.flow is not None:
-            asked += cam.flow.measured + cam.flow.refused - seen
-    true_cm = travel_px / 3.0
-    return belt.odometer(t) - true_cm, true_cm, asked, len(speeds)
+            asked += cam.flow.measured + cam.flow.refused - before
+    return belt, scale * travel_px / 3.0, asked
+
+
+def test_an_empty_belt_keeps_the_odometer_measured_once_the_flow_is_calibrated() -> None:
+    speeds = [50.0] * (CALIBRATION + 45)
+    belt, true_cm, _ = _drive(speeds, CALIBRATION)
+    last = (len(speeds) - 1) / FPS
+    assert belt.measured_t == pytest.approx(last)
+    assert belt.odometer(last) == pytest.approx(true_cm, abs=0.1)
+    blind, _, _ = _drive(speeds, CALIBRATION, texture_flow=False)
+    assert blind.measured_t == pytest.approx((CALIBRATION - 1) / FPS)  # nothing since
+    early, _, _ = _drive([50.0] * 60, 15)  # objects seen too briefly to calibrate it
+    assert early.measured_t == pytest.approx(14 / FPS)
+
+
+def test_the_flow_counts_in_the_tracks_units() -> None:
+    # Produce seen 10 % larger than the belt plane: the tracks read 55 where the texture moves
+    # at 50, and the empty stretch is measured at 55, as the objects around it are.
+    speeds = [50.0] * (CALIBRATION + 45)
+    belt, true_cm, _ = _drive(speeds, CALIBRATION, scale=1.1)
+    last = (len(speeds) - 1) / FPS
+    assert belt.measured_t == pytest.approx(last)
+    assert belt.odometer(last) == pytest.approx(true_cm, abs=0.1)
+    assert belt.speed_cm_s == pytest.approx(55.0, rel=0.005)
+    # A flow at half the tracks' speed follows something else: it never counts.
+    apart, _, _ = _drive(speeds, CALIBRATION, scale=2.0)
+    assert apart.measured_t == pytest.approx((CALIBRATION - 1) / FPS)
 
 
 def test_the_flow_measures_the_frames_that_only_cut_blobs_saw() -> None:
-    error, true_cm, asked, frames = _ramp_seen_by_cut_blobs(texture_flow=True)
-    assert asked == frames - 10  # not in the frames whole views measured
-    blind, _, _, _ = _ramp_seen_by_cut_blobs(texture_flow=False)
+    # Then the belt slows to 35 cm/s over 20 frames, seen only by cut blobs.
+    speeds = [50.0] * CALIBRATION + list(np.linspace(50.0, 35.0, 20)) + [35.0] * 20
+    belt, true_cm, asked = _drive(speeds, CALIBRATION, after="cut")
+    # The 40 cut-only frames, and the calibration's 20 (one frame in ten from the warm-up on).
+    assert asked == 40 + MIN_PAIRS
+    blind, _, _ = _drive(speeds, CALIBRATION, after="cut", texture_flow=False)
+    last = (len(speeds) - 1) / FPS
+    error, blind_error = belt.odometer(last) - true_cm, blind.odometer(last) - true_cm
     print(f"odometer error after {true_cm:.1f} cm: {error:+.3f} cm with the flow, "
-          f"{blind:+.3f} cm with cut blobs alone")
+          f"{blind_error:+.3f} cm with cut blobs alone")
     assert abs(error) < 0.1
-    assert abs(blind) > 5 * abs(error)
+    assert abs(blind_error) > 5 * abs(error)
+
+
+def test_a_slow_start_and_a_restart_after_a_stop_read_the_belt_not_its_old_texture() -> None:
+    # The static mean must hold neither the first frames' texture (a start at 1.5 px a frame)
+    # nor the stopped belt's (a restart): either would peak as if it moved, inside BeltMotion's
+    # tolerance of the truth.
+    steps = [1.5] * 40 + [0.0] * 60 + [1.75] * 40
+    travel = np.concatenate([[0.0], np.cumsum(steps[1:])])
+    tex = _texture(10, W + int(travel[-1]) + 10)
+    flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
+    got = _speeds(flow, [_frame(tex, round(x * UP) / UP) for x in travel])
+    for k, v in enumerate(got):
+        if v is not None:
+            assert v == pytest.approx(steps[k] / 3.0 * FPS, rel=0.05), (k, v)
+    assert sum(v is not None for v in got[:40]) >= 15
+    assert sum(v is not None for v in got[101:]) >= 35  # the restart is read at once
+
+
+def test_a_belt_running_backwards_gives_no_sample() -> None:
+    tex = _texture(11, W + 40 * 6 + 10)
+    flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
+    got = _speeds(flow, [_frame(tex, (40 - k) * 6.0) for k in range(40)])
+    assert all(v is None for v in got)

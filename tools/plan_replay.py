@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import bisect
 import pickle
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -45,6 +46,7 @@ from daemon.sim.loop import LoopOptions, loop_config, run_loop
 from daemon.sim.scenario import SimOptions, plan
 from daemon.timebase import Clocks
 from daemon.vision.belt import BeltMotion
+from daemon.vision.belt_flow import FlowScale
 from daemon.vision.track import Tracker
 
 STALL_S = 0.2  # three frame intervals at 15 fps without a frame: the loop stalled
@@ -56,15 +58,13 @@ def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
     decided: dict[int, float] = {}
     update, finish, predicted = Tracker.update, Tracker._finish, JetStage._predicted
 
+    measure_belt = Camera.measure_belt
+
     def rec_measure_belt(self: Camera, belt: BeltMotion, t: float, update: Any) -> None:
-        # As Camera.measure_belt, but the flow is measured in every frame, for the record.
-        belt.advance(t, update.speed_samples)
-        v = None
-        if self.flow is not None and self.detector.grey is not None:
-            self.flow.see(self.detector.grey, t)
-            v = self.flow.measure()
-            if v is not None and not update.whole_views:
-                belt.advance(t, [v])
+        measure_belt(self, belt, t, update)
+        # The flow of this frame for the record, whether the daemon asked for it or not (the
+        # same two frames: asking again changes nothing).
+        v = self.flow.measure() if self.flow is not None else None
         cam, t_frame, *rest = frames[-1]
         assert (cam, t_frame) == (self.tracker.camera, t)
         frames[-1] = (cam, t_frame, *rest[:2], v, update.whole_views)
@@ -152,6 +152,7 @@ def replay(path: Path, coarse: bool = True,
     pending: list[tuple[float, int]] = []
     mark_of: dict[int, float] = {}
     at_commit: dict[int, tuple[float, float, float, float]] = {}
+    scales: dict[str, FlowScale] = {}
     for cam, t, samples, obs, *flow_whole in d["frames"]:
         if cam == "anterior":
             for tid in ends.pop(round(t, 6), []):  # Tracker._summary, before this tick
@@ -165,9 +166,15 @@ def replay(path: Path, coarse: bool = True,
         if coarse and samples and not whole:  # cut only
             samples = [v for v in (belt.coarse_sample(t, s) for s in samples) if v is not None]
         belt.advance(t, samples)
-        if flow is not None and (texture_flow == "every-frame" or (
+        # As Camera.measure_belt: calibrated on one whole-view frame in ten, counted (in the
+        # tracks' units) where no whole view measured the frame.
+        scale = scales.setdefault(cam, FlowScale())
+        if texture_flow != "off" and measured and scale.due() and flow is not None:
+            scale.add(statistics.median(samples), flow)
+        ratio = scale.ratio
+        if flow is not None and ratio is not None and (texture_flow == "every-frame" or (
                 texture_flow == "without-whole-views" and not measured)):
-            belt.advance(t, [flow])  # as Camera.measure_belt
+            belt.advance(t, [flow * ratio])
         for td, tid in [x for x in pending if x[0] <= t + 1e-9]:
             pending.remove((td, tid))
             ob = matched[tid]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import statistics
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from daemon.observe import Label, Observer
 from daemon.sources.source import Frame
 from daemon.timebase import Clocks
 from daemon.vision.belt import BeltFrame, BeltMotion
-from daemon.vision.belt_flow import BeltFlow, band_of
+from daemon.vision.belt_flow import BeltFlow, FlowScale, band_of
 from daemon.vision.crops import crop_object
 from daemon.vision.detect import Detector
 from daemon.vision.marks import MarkFilter
@@ -41,21 +42,29 @@ class Camera:
     tracker: Tracker
     marks: MarkFilter
     flow: BeltFlow | None = None
+    flow_scale: FlowScale = field(default_factory=FlowScale)
 
     def measure_belt(self, belt: BeltMotion, t: float, update: TrackUpdate) -> None:
         """The tick at t into the odometer: the tracks' samples, and where no whole view
-        measured this frame, the belt's travel since this camera's last frame from its texture
-        (it then replaces cut blobs' samples, BeltMotion.advance). Only there: where whole
-        views are, they measure the belt as well, and the flow's cost is saved (on the twin
-        with speed changes the flow in every frame gave a worse median plan, docs/clock.md)."""
+        measured this frame, the belt's travel since this camera's last frame from its texture,
+        in the tracks' units (FlowScale); it then replaces cut blobs' samples
+        (BeltMotion.advance). Only there: where whole views are, they measure the belt as well,
+        and the flow's cost is saved (on the twin with speed changes the flow in every frame
+        gave a worse median plan, docs/clock.md); a tenth of those frames calibrate it."""
         belt.advance(t, update.speed_samples)
         if self.flow is None or self.detector.grey is None:
             return
         self.flow.see(self.detector.grey, t)
-        if not update.whole_views:
-            v = self.flow.measure()
-            if v is not None:
-                belt.advance(t, [v])
+        if update.whole_views:
+            if self.flow_scale.due():
+                v = self.flow.measure()
+                if v is not None:
+                    self.flow_scale.add(statistics.median(update.speed_samples), v)
+            return
+        v = self.flow.measure()
+        ratio = self.flow_scale.ratio
+        if v is not None and ratio is not None:
+            belt.advance(t, [v * ratio])
 
 
 def build_camera(

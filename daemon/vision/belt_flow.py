@@ -10,14 +10,24 @@ belt).
 
 What does not move would pull the shift towards zero: the lamps' pattern, vignetting, a rail in
 the band, a codec's fixed pattern. A slow running mean of the band is that static picture and is
-subtracted first, and no shift under MIN_SHIFT_PX is believed at all. So this measures a moving
-belt only: a stopped belt, a plain belt with nothing on it and a static scene all give no sample
-(never a false stop), and the objects' tracks stay what measures a stop.
+subtracted first, and no shift under MIN_SHIFT_PX is believed at all, nor a backward one. So
+this measures a moving belt only: a stopped belt, a plain belt with nothing on it and a static
+scene all give no sample (never a false stop), and the objects' tracks stay what measures a
+stop.
+
+The mean must not hold the belt's own texture, or the texture where it was when the mean took
+it peaks in the correlation as if it moved: so it starts as the plain average of the frames
+seen (the texture, moving, averages out), nothing is measured until WARMUP frames are in it,
+and it learns nothing while the picture stands still (a stopped belt), so a restart finds it
+clean. (Frame differences remove the static picture exactly, with no mean, but their shared
+frame puts a negative peak at zero that pulled a 3.25 px shift to 3.3-3.4.)
 """
 
 from __future__ import annotations
 
 import math
+import statistics
+from collections import deque
 
 import cv2
 import numpy as np
@@ -36,6 +46,24 @@ REFINE = 2
 # The static picture's running mean forgets at this rate a frame: slow beside any belt's motion
 # (a texture moves by its own scale in a frame or two), quick beside the lamps' drift.
 STATIC_RATE = 0.02
+# Frames in the static mean before anything is measured: the first frame's texture is then a
+# twentieth of it at most.
+WARMUP = 20
+# A frame differs from the one before by less than this share of how much it differs from the
+# static picture: the belt stands (or is plain), and the mean learns nothing from it.
+STILL_SHARE = 0.1
+
+
+# The tracks' speed over the flow's: a frame that both measured is compared once in this many
+# frames that whole views measured (a tenth of the flow's cost there), the last WINDOW of them
+# kept, and the flow counts only once their median is known to MAX_STDERR, within RATIO_RANGE.
+CALIBRATE_EVERY = 10
+WINDOW = 200
+MIN_PAIRS = 20
+MAX_STDERR = 0.01
+# Produce up to a fifth of the camera's height above the belt (its top seen that much larger):
+# beyond that the two do not measure one belt (the flow follows something else that moves).
+RATIO_RANGE = (0.8, 1.25)
 
 
 # A band smaller than this (downscaled pixels) on either side holds too little texture.
@@ -67,6 +95,8 @@ class BeltFlow:
         self._px_per_cm = px_per_cm
         self._window = cv2.createHanningWindow((x1 - x0, y1 - y0), cv2.CV_32F)
         self._static: np.ndarray | None = None
+        self._static_n = 0  # frames averaged into it (plainly, until 1 / STATIC_RATE)
+        self._band: np.ndarray | None = None  # the last frame's band
         self._frames: list[_Seen] = []  # the last two frames seen, the static picture taken out
         # Correlation-surface offsets (rows, columns) of each cell, wrapped to +-half.
         h, w = y1 - y0, x1 - x0
@@ -74,7 +104,7 @@ class BeltFlow:
         dx = np.fft.ifftshift(np.arange(w) - w // 2)[None, :].astype(np.float32)
         along = dx * axis[0] + dy * axis[1]
         across = dx * axis[1] - dy * axis[0]
-        allowed = (np.abs(along) >= MIN_SHIFT_PX) & (np.abs(across) <= MAX_ACROSS_PX)
+        allowed = (along >= MIN_SHIFT_PX) & (np.abs(across) <= MAX_ACROSS_PX)
         self._cells = np.flatnonzero(allowed)  # a few rows (or columns) along the belt
         # Each spectrum cell's frequency (cycles a pixel) on each axis, for the phase ramps.
         self._fx = np.fft.fftfreq(w)
@@ -86,11 +116,18 @@ class BeltFlow:
         """Take this camera's frame at t (every frame, so that the static picture and the
         previous frame are at hand when `measure` is asked)."""
         band = grey[self._rect].astype(np.float32)
-        if self._static is None or self._static.shape != band.shape:
-            self._static = band.copy()
+        last, self._band = self._band, band
+        if self._static is None:
+            self._static, self._static_n = band.copy(), 1
+            return
+        assert last is not None
+        changed = cv2.norm(band, last, cv2.NORM_L2SQR)
+        if changed >= STILL_SHARE * cv2.norm(band, self._static, cv2.NORM_L2SQR):
+            self._static_n += 1
+            cv2.accumulateWeighted(band, self._static, max(STATIC_RATE, 1.0 / self._static_n))
+        if self._static_n < WARMUP:
             self._frames = []
             return
-        self._static += STATIC_RATE * (band - self._static)
         moving = (band - self._static) * self._window
         self._frames = [*self._frames[-1:], _Seen(t, moving)]
 
@@ -147,9 +184,47 @@ class BeltFlow:
             z = (ey.T @ spectrum @ ex).real  # z[j, i]: the surface at (steps[i], steps[j])
             dx += _vertex(float(z[1, 0]), float(z[1, 1]), float(z[1, 2]))
             dy += _vertex(float(z[0, 1]), float(z[1, 1]), float(z[2, 1]))
-        if abs(dx * self._axis[0] + dy * self._axis[1]) < MIN_SHIFT_PX:
+        if dx * self._axis[0] + dy * self._axis[1] < MIN_SHIFT_PX:
             return None
         return dx, dy
+
+
+class FlowScale:
+    """The ratio of the tracks' speed to the flow's, learnt from frames that both measured.
+
+    The flow reads the belt plane's texture (and the produce on it); the tracks read the tops
+    of the produce, which a camera above the belt sees at a larger scale (by 1 / (1 - h / H)
+    for produce h high under a camera H up: 9 % for 8 cm at 1 m). The odometer runs in the
+    tracks' units, so the flow's samples are scaled by this ratio, and not counted at all
+    until it is known."""
+
+    def __init__(self) -> None:
+        self._ratios: deque[float] = deque(maxlen=WINDOW)
+        self._since = CALIBRATE_EVERY - 1  # the first frame both can measure is compared
+
+    def due(self) -> bool:
+        """Whether this frame, measured by whole views, should be compared (counts calls)."""
+        self._since += 1
+        if self._since < CALIBRATE_EVERY:
+            return False
+        self._since = 0
+        return True
+
+    def add(self, tracks_cm_s: float, flow_cm_s: float) -> None:
+        if tracks_cm_s > 0.0 and flow_cm_s > 0.0:
+            self._ratios.append(tracks_cm_s / flow_cm_s)
+
+    @property
+    def ratio(self) -> float | None:
+        """The tracks' speed over the flow's, or None while it is not known well enough."""
+        n = len(self._ratios)
+        if n < MIN_PAIRS:
+            return None
+        mid = statistics.median(self._ratios)
+        spread = 1.4826 * statistics.median(abs(r - mid) for r in self._ratios)
+        if spread / math.sqrt(n) > MAX_STDERR or not RATIO_RANGE[0] <= mid <= RATIO_RANGE[1]:
+            return None
+        return mid
 
 
 class _Seen:

@@ -55,7 +55,8 @@ def measure(clip: Path, camera: str) -> str:
     band = band_of(det.roi_mask)
     if band is None:
         return f"{clip}: the region of interest is too small for the flow"
-    flow = BeltFlow(band, geom.axis, cfg.cameras.px_per_cm * cfg.detect.scale)
+    scale = det.small_size[0] / w if geom.axis[0] else det.small_size[1] / h
+    flow = BeltFlow(band, geom.axis, cfg.cameras.px_per_cm * scale)
     truth = truth_speeds(clip / "truth.json", camera, geom, fps)
     got: list[tuple[int, float | None]] = []
     spent = 0.0

@@ -92,7 +92,9 @@ def build_camera(
     if texture_flow:
         band = band_of(detector.roi_mask)
         if band is not None:
-            flow = BeltFlow(band, geom.axis, px_per_cm * detect.scale)
+            # The detector's own scale along the belt (its small image's size is rounded).
+            scale = (detector.small_size[0] / w if geom.axis[0] else detector.small_size[1] / h)
+            flow = BeltFlow(band, geom.axis, px_per_cm * scale)
     return Camera(geom, detector, tracker, MarkFilter(geom, belt), flow)
 
 

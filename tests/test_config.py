@@ -102,5 +102,5 @@ def test_unknown_key_lists_the_known_ones():
         parse_config({"belt": {"sped_cm_s": 1}, "cameras": {}})
     assert str(e.value) == (
         'belt.sped_cm_s: unknown key; did you mean "speed_cm_s"? '
-        "(known keys here: direction, speed_cm_s)"
+        "(known keys here: direction, speed_cm_s, texture_flow)"
     )

@@ -196,7 +196,7 @@ def test_the_flow_measures_the_frames_that_only_cut_blobs_saw() -> None:
     error, blind_error = belt.odometer(last) - true_cm, blind.odometer(last) - true_cm
     print(f"odometer error after {true_cm:.1f} cm: {error:+.3f} cm with the flow, "
           f"{blind_error:+.3f} cm with cut blobs alone")
-    assert abs(error) < 0.1
+    assert abs(error) < 0.25  # 0.03 % of the travel: under a pixel (pooled across the belt)
     assert abs(blind_error) > 5 * abs(error)
 
 

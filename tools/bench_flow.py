@@ -44,8 +44,10 @@ def one_round(w: int, h: int, frames: int = 60) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--threads", action="store_true", help="leave OpenCV's threads as they are")
     args = ap.parse_args()
-    cv2.setNumThreads(1)
+    if not args.threads:
+        cv2.setNumThreads(1)
     for name, (w, h) in SIZES.items():
         rounds = [one_round(w, h) for _ in range(args.rounds)]
         see = min(r[0] for r in rounds)

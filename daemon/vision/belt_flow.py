@@ -36,8 +36,13 @@ import numpy as np
 # not move peaks at zero. At 0.5 scale, 1 px is 2 full pixels a frame: 20 cm/s at 6 px/cm and
 # 60 fps, 7 cm/s at 12 px/cm and 15 fps.
 MIN_SHIFT_PX = 1.0
-# Across the belt, the shift of a belt's picture is zero; a peak further off is no belt.
-MAX_ACROSS_PX = 1.5
+# The band is averaged over this many pixels across the belt before the transform: the shift
+# lies along the belt, and a quarter of the cells costs a quarter (the along-belt detail, where
+# the precision lies, is kept).
+ACROSS_POOL = 4
+# Across the belt, the shift of a belt's picture is zero; a peak further off (in pooled cells,
+# 4 px) is no belt.
+MAX_ACROSS_CELLS = 1
 # The peak must stand this many times above the correlation surface's rms: on N pixels of
 # noise the largest of N normal values is about sqrt(2 ln N) (4.4 rms at 20 000 pixels).
 MIN_PEAK_RMS = 10.0
@@ -82,6 +87,13 @@ def band_of(roi_mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return x0, y0, x1, y1
 
 
+def _quick_size(n: int) -> int:
+    """The largest size up to n that OpenCV's DFT takes at its quickest."""
+    while cv2.getOptimalDFTSize(n) != n:
+        n -= 1
+    return n
+
+
 class BeltFlow:
     """One camera's belt travel between consecutive frames, from the downscaled grey frame."""
 
@@ -90,21 +102,31 @@ class BeltFlow:
         """`band`: x0, y0, x1, y1 of the belt band in the downscaled image; `axis`: the image
         direction of travel (unit, image axes); `px_per_cm`: of the downscaled image."""
         x0, y0, x1, y1 = band
-        self._rect = (slice(y0, y1), slice(x0, x1))
+        along_x = axis[0] != 0.0
+        # Pooled across the belt by ACROSS_POOL (the shift lies along it), then cut, centred,
+        # to sizes the transform is quick at (products of 2, 3 and 5: a band 181 rows high
+        # took 3.3 ms a transform against 0.39 at 180).
+        pool = (1, ACROSS_POOL) if along_x else (ACROSS_POOL, 1)  # (x, y)
+        w = _quick_size((x1 - x0) // pool[0])
+        h = _quick_size((y1 - y0) // pool[1])
+        x0 += ((x1 - x0) - w * pool[0]) // 2
+        y0 += ((y1 - y0) - h * pool[1]) // 2
+        self._rect = (slice(y0, y0 + h * pool[1]), slice(x0, x0 + w * pool[0]))
+        self._pooled = (w, h)
         self._axis = axis
         self._px_per_cm = px_per_cm
-        self._window = cv2.createHanningWindow((x1 - x0, y1 - y0), cv2.CV_32F)
+        self._window = cv2.createHanningWindow((w, h), cv2.CV_32F)
         self._static: np.ndarray | None = None
         self._static_n = 0  # frames averaged into it (plainly, until 1 / STATIC_RATE)
         self._band: np.ndarray | None = None  # the last frame's band
         self._frames: list[_Seen] = []  # the last two frames seen, the static picture taken out
-        # Correlation-surface offsets (rows, columns) of each cell, wrapped to +-half.
-        h, w = y1 - y0, x1 - x0
+        # Correlation-surface offsets (rows, columns) of each cell, wrapped to +-half, in
+        # pixels along the belt and pooled cells across it.
         dy = np.fft.ifftshift(np.arange(h) - h // 2)[:, None].astype(np.float32)
         dx = np.fft.ifftshift(np.arange(w) - w // 2)[None, :].astype(np.float32)
         along = dx * axis[0] + dy * axis[1]
         across = dx * axis[1] - dy * axis[0]
-        allowed = (along >= MIN_SHIFT_PX) & (np.abs(across) <= MAX_ACROSS_PX)
+        allowed = (along >= MIN_SHIFT_PX) & (np.abs(across) <= MAX_ACROSS_CELLS)
         self._cells = np.flatnonzero(allowed)  # a few rows (or columns) along the belt
         # Each spectrum cell's frequency (cycles a pixel) on each axis, for the phase ramps.
         self._fx = np.fft.fftfreq(w)
@@ -115,7 +137,8 @@ class BeltFlow:
     def see(self, grey: np.ndarray, t: float) -> None:
         """Take this camera's frame at t (every frame, so that the static picture and the
         previous frame are at hand when `measure` is asked)."""
-        band = grey[self._rect].astype(np.float32)
+        band = cv2.resize(grey[self._rect], self._pooled, interpolation=cv2.INTER_AREA)
+        band = band.astype(np.float32)
         last, self._band = self._band, band
         if self._static is None:
             self._static, self._static_n = band.copy(), 1

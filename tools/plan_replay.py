@@ -63,7 +63,7 @@ def record(out: Path, minutes: float, seed: int, speed_changes: bool) -> None:
     def rec_measure_belt(self: Camera, belt: BeltMotion, t: float, update: Any) -> None:
         measure_belt(self, belt, t, update)
         # The flow of this frame for the record, whether the daemon asked for it or not (the
-        # same two frames: asking again changes nothing).
+        # same two frames, spectra kept: only the flow's measured/refused counts see it twice).
         v = self.flow.measure() if self.flow is not None else None
         cam, t_frame, *rest = frames[-1]
         assert (cam, t_frame) == (self.tracker.camera, t)
@@ -169,7 +169,7 @@ def replay(path: Path, coarse: bool = True,
         # As Camera.measure_belt: calibrated on one whole-view frame in ten, counted (in the
         # tracks' units) where no whole view measured the frame.
         scale = scales.setdefault(cam, FlowScale())
-        if texture_flow != "off" and measured and scale.due() and flow is not None:
+        if texture_flow != "off" and measured and scale.due() and flow is not None and samples:
             scale.add(statistics.median(samples), flow)
         ratio = scale.ratio
         if flow is not None and ratio is not None and (texture_flow == "every-frame" or (

@@ -62,7 +62,7 @@ class Camera:
                     self.flow_scale.add(statistics.median(update.speed_samples), v)
             return
         v = self.flow.measure()
-        ratio = self.flow_scale.ratio
+        ratio = None if v is None else self.flow_scale.ratio
         if v is not None and ratio is not None:
             belt.advance(t, [v * ratio])
 

@@ -43,8 +43,8 @@ ACROSS_POOL = 4
 # Across the belt, the shift of a belt's picture is zero; a peak further off (in pooled cells,
 # 4 px) is no belt.
 MAX_ACROSS_CELLS = 1
-# The peak must stand this many times above the correlation surface's rms: on N pixels of
-# noise the largest of N normal values is about sqrt(2 ln N) (4.4 rms at 20 000 pixels).
+# The peak must stand this many times above the correlation surface's rms: on N cells of
+# noise the largest of N normal values is about sqrt(2 ln N) (4.0 rms at 3 000 pooled cells).
 MIN_PEAK_RMS = 10.0
 # Fractions of a pixel are read this many times, each at the shift found before.
 REFINE = 2
@@ -55,7 +55,9 @@ STATIC_RATE = 0.02
 # twentieth of it at most.
 WARMUP = 20
 # A frame differs from the one before by less than this share of how much it differs from the
-# static picture: the belt stands (or is plain), and the mean learns nothing from it.
+# static picture: the belt stands, and the mean learns nothing from it. A coarse grain moving
+# 1.25 px a frame differs that little too, and its flow never warms up: no sample, which is
+# safe; let through (0.02, the warm-up counting every frame), its smeared mean read 10 % low.
 STILL_SHARE = 0.1
 
 

@@ -23,7 +23,8 @@ class BeltConfig:
     speed_cm_s: float = 50.0
     direction: str = "+x"
     # Each camera also measures the belt's travel between frames from its texture, objects or
-    # none (daemon/vision/belt_flow.py): the odometer is then measured on an empty belt too.
+    # none (daemon/vision/belt_flow.py), where no whole object measured the frame: a moving
+    # empty belt is then measured too (a stop is still the tracks' to see).
     texture_flow: bool = True
 
 

@@ -96,10 +96,14 @@ def test_a_stopped_belt_and_a_plain_belt_give_no_sample_never_a_stop() -> None:
 def test_a_shift_too_small_to_believe_gives_no_sample_not_a_flank() -> None:
     # 0.25 px a frame (a slow belt at a high rate): the peak sits at zero shift, where nothing
     # is believed, and its flank one pixel off must not pass for it.
-    tex = _texture(5, W + 80)
+    tex = _texture(5, W + 60 * 3 + 10)
     flow = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
     got = _speeds(flow, [_frame(tex, k * 0.25) for k in range(60)])
     assert all(v is None for v in got)
+    # The same belt at 3 px a frame is read: the refusal is the shift's, not the picture's.
+    fast = BeltFlow((0, 0, W, H), (1.0, 0.0), px_per_cm=3.0)
+    got = _speeds(fast, [_frame(tex, k * 3.0) for k in range(60)])
+    assert sum(v is not None for v in got) == 60 - WARMUP  # every frame after the warm-up
 
 
 @pytest.mark.parametrize(("direction", "axis"), [("-x", (-1.0, 0.0)), ("+y", (0.0, 1.0))])

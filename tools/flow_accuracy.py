@@ -25,9 +25,8 @@ import numpy as np
 
 from daemon.config import load_config
 from daemon.errors import ConfigError, DataError
-from daemon.vision.belt import BeltFrame
-from daemon.vision.belt_flow import BeltFlow, band_of
-from daemon.vision.detect import Detector
+from daemon.runtime.pipeline import build_camera
+from daemon.vision.belt import BeltFrame, BeltMotion
 
 
 def truth_speeds(path: Path, camera: str, geom: BeltFrame, fps: float) -> dict[int, float]:
@@ -49,14 +48,13 @@ def measure(clip: Path, camera: str) -> str:
     fps = cfg.cameras.fps
     video = cv2.VideoCapture(str(cfg.resolve_source(cam.source)))
     w, h = int(video.get(cv2.CAP_PROP_FRAME_WIDTH)), int(video.get(cv2.CAP_PROP_FRAME_HEIGHT))
-    geom = BeltFrame(cfg.belt.direction, cfg.cameras.px_per_cm, w, h)
-    # The detector's own downscaling and gain, so the flow sees what it sees live.
-    det = Detector(cfg.detect, (w, h), cam.roi, cfg.cameras.px_per_cm, cfg.belt.direction)
-    band = band_of(det.roi_mask)
-    if band is None:
+    # The pipeline's own camera: its detector's downscaling and gain, and its flow.
+    view = build_camera(camera, (w, h), detect=cfg.detect, track=cfg.track,
+                        direction=cfg.belt.direction, px_per_cm=cfg.cameras.px_per_cm,
+                        roi=cam.roi, belt=BeltMotion(cfg.belt.speed_cm_s))
+    geom, det, flow = view.geom, view.detector, view.flow
+    if flow is None:
         return f"{clip}: the region of interest is too small for the flow"
-    scale = det.small_size[0] / w if geom.axis[0] else det.small_size[1] / h
-    flow = BeltFlow(band, geom.axis, cfg.cameras.px_per_cm * scale)
     truth = truth_speeds(clip / "truth.json", camera, geom, fps)
     got: list[tuple[int, float | None]] = []
     spent = 0.0

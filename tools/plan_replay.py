@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import bisect
 import pickle
-import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -163,18 +162,19 @@ def replay(path: Path, coarse: bool = True,
         whole = any(not x[4] and not x[5] for x in obs)
         flow = flow_whole[0] if flow_whole else None
         measured = flow_whole[1] if len(flow_whole) > 1 else bool(samples and whole)
-        if coarse and samples and not whole:  # cut only
+        if coarse and samples and not measured:  # cut only
             samples = [v for v in (belt.coarse_sample(t, s) for s in samples) if v is not None]
         belt.advance(t, samples)
-        # As Camera.measure_belt: calibrated on one whole-view frame in ten, counted (in the
-        # tracks' units) where no whole view measured the frame.
+        # As Camera.measure_belt (the same FlowScale): compared with whole views on one
+        # frame in ten, counted in the tracks' units where no whole view measured the frame.
         scale = scales.setdefault(cam, FlowScale())
-        if texture_flow != "off" and measured and scale.due() and flow is not None and samples:
-            scale.add(statistics.median(samples), flow)
-        ratio = scale.ratio
-        if flow is not None and ratio is not None and (texture_flow == "every-frame" or (
-                texture_flow == "without-whole-views" and not measured)):
-            belt.advance(t, [flow * ratio])
+        if texture_flow != "off" and scale.wants(measured):
+            v = scale.take(flow, samples if measured else [])
+            if v is not None:
+                belt.advance(t, [v])
+        if (texture_flow == "every-frame" and measured and flow is not None
+                and scale.ratio is not None):
+            belt.advance(t, [flow * scale.ratio])
         for td, tid in [x for x in pending if x[0] <= t + 1e-9]:
             pending.remove((td, tid))
             ob = matched[tid]

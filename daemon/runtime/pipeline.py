@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import statistics
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,16 +54,12 @@ class Camera:
         if self.flow is None or self.detector.grey is None:
             return
         self.flow.see(self.detector.grey, t)
-        if update.whole_views:
-            if self.flow_scale.due():
-                v = self.flow.measure()
-                if v is not None:
-                    self.flow_scale.add(statistics.median(update.speed_samples), v)
+        if not self.flow_scale.wants(update.whole_views):
             return
-        v = self.flow.measure()
-        ratio = None if v is None else self.flow_scale.ratio
-        if v is not None and ratio is not None:
-            belt.advance(t, [v * ratio])
+        whole = update.speed_samples if update.whole_views else []
+        v = self.flow_scale.take(self.flow.measure(), whole)
+        if v is not None:
+            belt.advance(t, [v])
 
 
 def build_camera(

@@ -226,30 +226,40 @@ class FlowScale:
     def __init__(self) -> None:
         self._ratios: deque[float] = deque(maxlen=WINDOW)
         self._since = CALIBRATE_EVERY - 1  # the first frame both can measure is compared
+        self.ratio: float | None = None  # tracks over flow; None while not known well enough
 
-    def due(self) -> bool:
-        """Whether this frame, measured by whole views, should be compared (counts calls)."""
+    def wants(self, whole_views: bool) -> bool:
+        """Whether this frame needs the flow measured: every frame no whole view measured,
+        and one in CALIBRATE_EVERY of the others, to compare (counts the calls)."""
+        if not whole_views:
+            return True
         self._since += 1
         if self._since < CALIBRATE_EVERY:
             return False
         self._since = 0
         return True
 
-    def add(self, tracks_cm_s: float, flow_cm_s: float) -> None:
-        if tracks_cm_s > 0.0 and flow_cm_s > 0.0:
-            self._ratios.append(tracks_cm_s / flow_cm_s)
+    def take(self, flow_cm_s: float | None, whole_samples: list[float]) -> float | None:
+        """The flow's sample to count in the odometer, in the tracks' units. On a frame whole
+        views measured (their samples given), it is compared with them instead, and None."""
+        if flow_cm_s is None:
+            return None
+        if whole_samples:
+            self._add(statistics.median(whole_samples), flow_cm_s)
+            return None
+        return None if self.ratio is None else flow_cm_s * self.ratio
 
-    @property
-    def ratio(self) -> float | None:
-        """The tracks' speed over the flow's, or None while it is not known well enough."""
+    def _add(self, tracks_cm_s: float, flow_cm_s: float) -> None:
+        if tracks_cm_s <= 0.0 or flow_cm_s <= 0.0:
+            return
+        self._ratios.append(tracks_cm_s / flow_cm_s)
         n = len(self._ratios)
-        if n < MIN_PAIRS:
-            return None
-        mid = statistics.median(self._ratios)
-        spread = 1.4826 * statistics.median(abs(r - mid) for r in self._ratios)
-        if spread / math.sqrt(n) > MAX_STDERR or not RATIO_RANGE[0] <= mid <= RATIO_RANGE[1]:
-            return None
-        return mid
+        self.ratio = None
+        if n >= MIN_PAIRS:
+            mid = statistics.median(self._ratios)
+            spread = 1.4826 * statistics.median(abs(r - mid) for r in self._ratios)
+            if spread / math.sqrt(n) <= MAX_STDERR and RATIO_RANGE[0] <= mid <= RATIO_RANGE[1]:
+                self.ratio = mid
 
 
 class _Seen:

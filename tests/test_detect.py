@@ -280,3 +280,23 @@ def test_exposure_gain_does_not_wander_over_minutes_of_belt():
         g = gain.gain(np.clip(x, 0, 255).astype(np.uint8))
         worst = max(worst, abs(g * light - 1.0))
     assert worst < 0.08
+
+
+def test_an_object_in_the_wake_of_a_bright_one_still_stands_out_of_the_belt():
+    # At 60 fps an orange covers each pixel of its lane for ten frames. The belt's spread is
+    # learned only where no object lies; learned under the orange too, even slowly, it rose
+    # from 4 to 16 in the lane, and a cucumber 40 from the belt that followed 15 frames later
+    # was dropped as faint for its whole pass (issue 9, geometry clip fps60).
+    det = Detector(DetectConfig(), (640, 480), None, PPC)
+    bg = belt()
+    warm(det, bg, det.cfg.history)  # past MOG2's fast start, which would absorb the orange
+    step, follow = 10, 15
+    seen = []
+    for k in range(90):
+        frame = disc(bg, -60 + step * k, 240, 50, (40, 140, 240))
+        cx = -60 + step * (k - follow)
+        frame = ellipse(frame, cx, 240, 55, 14, 0, (70, 115, 70))
+        blobs = det.detect(frame)
+        if 80 <= cx <= 560:
+            seen.append(any(abs(b.cx - cx) < 10 and abs(b.cy - 240) < 10 for b in blobs))
+    assert len(seen) > 40 and all(seen)

@@ -9,7 +9,8 @@ seam travelling with the belt is part of the belt's spread; produce is not.
 The model learns only where no object lies, so an object that moves slowly, or a large uniform
 one whose inside looks the same frame after frame, is not learned into the belt (a per-pixel
 mixture model of a static scene, MOG2, takes it in within a few seconds). Under an object the
-model still learns, slowly, so that a lasting change of the scene is taken in at last.
+model's mean still learns, slowly, so that a lasting change of the scene is taken in at last; its
+spread does not (what lies on the belt says nothing about how the belt varies).
 
 It runs on a coarse grid (every other pixel of the detector's image, so grid pixel (i, j) is image
 pixel (2i, 2j)): blob contrast is a median over many pixels, and the grid costs a quarter of the
@@ -76,6 +77,11 @@ class BeltModel:
         under = (objects > 0).astype(np.uint8)
         belt = 1 - under
         squared = cv2.multiply(distance, distance)
-        for rate, where in ((fast, belt), (RATE_UNDER_OBJECT, under)):
-            cv2.accumulateWeighted(frame, self.mean, rate, mask=where)
-            cv2.accumulateWeighted(squared, self.var, rate, mask=where)
+        cv2.accumulateWeighted(frame, self.mean, fast, mask=belt)
+        cv2.accumulateWeighted(squared, self.var, fast, mask=belt)
+        # Under an object only the mean creeps on, so that a lasting change of the scene is taken
+        # in at last. The spread does not: there the distance is the object's from the belt, and
+        # even at the slow rate an orange's 150-200 over the ten frames it covers a pixel at 60 fps
+        # raised the spread in its lane from 4 to 16, and the cucumber that followed it 15 frames
+        # later (39 from the belt) was dropped as faint for its whole pass.
+        cv2.accumulateWeighted(frame, self.mean, RATE_UNDER_OBJECT, mask=under)

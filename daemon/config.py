@@ -53,7 +53,12 @@ class CamerasConfig:
 
 @dataclass(frozen=True)
 class DetectConfig:
-    history: int = 500  # OpenCV's MOG2 default, as in the paper
+    history: int = 500  # OpenCV's MOG2 default, as in the paper: frames, where travel is unknown
+    # The same memory in belt travel (500 frames of a belt moving 50 cm/s filmed at 30 fps),
+    # which the daemon uses: MOG2 and the belt model forget in belt that has passed, not in
+    # frames, so a large uniform object on a slow belt at a high frame rate is not taken into
+    # the background while it crosses the view (docs/detection.md).
+    history_cm: float = 500 * 50.0 / 30.0
     var_threshold: float = 16.0
     scale: float = 0.5  # MOG2 runs on a downscaled image; crops come from full resolution
     min_area_cm2: float = 4.0  # smaller blobs are noise or slivers
@@ -451,6 +456,7 @@ def _detect(t: Table) -> DetectConfig:
     d = DetectConfig()
     cfg = DetectConfig(
         history=t.getint("history", d.history, minval=1, maxval=100000),
+        history_cm=t.getfloat("history_cm", d.history_cm, above=0.0, maxval=1e6),
         var_threshold=t.getfloat("var_threshold", d.var_threshold, above=0.0, maxval=1000.0),
         scale=t.getfloat("scale", d.scale, above=0.05, maxval=1.0),
         min_area_cm2=t.getfloat("min_area_cm2", d.min_area_cm2, minval=0.0, maxval=10000.0),

@@ -300,3 +300,41 @@ def test_an_object_in_the_wake_of_a_bright_one_still_stands_out_of_the_belt():
         if 80 <= cx <= 560:
             seen.append(any(abs(b.cx - cx) < 10 and abs(b.cy - 240) < 10 for b in blobs))
     assert len(seen) > 40 and all(seen)
+
+
+def _slow_belt_with_a_large_part(det: Detector, travel_cm: float | None,
+                                 arrive: int) -> tuple[int, int]:
+    """A 25 x 14 cm uniform white part on a dark textured belt moving 0.75 px a frame (3 px/cm,
+    160 x 120), after `arrive` frames of bare belt: the frames it was seen whole in, of those
+    it was in full view."""
+    w, h, ppc, step = 160, 120, 3.0, 0.75
+    n = arrive + int((w + 25 * ppc) / step)
+    rng = np.random.default_rng(1)
+    length = int(n * step) + w + 20
+    grain = cv2.GaussianBlur(rng.normal(0, 1, (h, length)).astype(np.float32), (0, 0), 1.0)
+    texture = np.clip(40 + 40 * grain, 0, 255)
+    whole = in_view = 0
+    for k in range(n):
+        shift = np.float32([[1, 0, k * step - (length - w - 10)], [0, 1, 0]])
+        img = np.dstack([cv2.warpAffine(texture, shift, (w, h), flags=cv2.INTER_LINEAR)] * 3)
+        cx = -25 * ppc / 2 + (k - arrive) * step
+        if k >= arrive:
+            cv2.ellipse(img, ((cx, 60), (25 * ppc, 14 * ppc), 0), (235, 235, 235), -1, cv2.LINE_AA)
+        img = np.clip(img + rng.normal(0, 2.5, img.shape), 0, 255).astype(np.uint8)
+        blobs = det.detect(img, travel_cm=travel_cm)
+        if k >= arrive and 25 * ppc / 2 < cx < w - 25 * ppc / 2:
+            in_view += 1
+            whole += any(abs(b.cx - cx) < 5 and max(b.w, b.h) > 0.9 * 25 * ppc for b in blobs)
+    return whole, in_view
+
+
+def test_a_large_uniform_part_on_a_slow_belt_is_not_taken_into_the_background():
+    # A memory of 100 frames of 2.5 cm of belt each. The belt moves 3 % of that a frame (a
+    # slow belt filmed fast), so each pixel sees the part for 100 frames: a model that forgets
+    # in frames takes it in while it crosses; one that forgets in belt travel does not. Each
+    # meets it once its start-up (a running mean up to half the memory) is over.
+    cfg = DetectConfig(history=100, history_cm=250.0)
+    by_travel = _slow_belt_with_a_large_part(Detector(cfg, (160, 120), None, 3.0), 0.075, 1700)
+    by_frames = _slow_belt_with_a_large_part(Detector(cfg, (160, 120), None, 3.0), None, 300)
+    assert by_travel[1] > 100 and by_travel[0] == by_travel[1]
+    assert by_frames[0] < by_frames[1] / 2

@@ -94,7 +94,9 @@ def run_detect(
                 video = _open_video(out_video, w, h, cam.fps)
             frames += 1
             blobs = view.detector.detect(
-                frame.image, learn=belt.speed_cm_s >= cam.detect.freeze_below_cm_s
+                frame.image,
+                learn=belt.speed_cm_s >= cam.detect.freeze_below_cm_s,
+                travel_cm=belt.speed_cm_s / cam.fps,
             )
             drawn: list = []
             if blobs is not None:

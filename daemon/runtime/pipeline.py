@@ -207,7 +207,9 @@ class Pipeline:
         self.frames[name] += 1
         moving = self.belt.speed_cm_s >= self.cfg.detect.freeze_below_cm_s
         t = self.clock(frame)
-        blobs = cam.detector.detect(frame.image, learn=moving)
+        # The background models forget in belt travel, not frames (Detector.detect).
+        travel_cm = self.belt.speed_cm_s / self.cfg.cameras.fps
+        blobs = cam.detector.detect(frame.image, learn=moving, travel_cm=travel_cm)
         crops = None
         if name == "anterior":
             size = self.cfg.crops.size

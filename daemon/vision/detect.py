@@ -116,6 +116,8 @@ class Detector:
         self.mog = cv2.createBackgroundSubtractorMOG2(
             history=cfg.history, varThreshold=cfg.var_threshold, detectShadows=True
         )
+        self._reference_cm = cfg.history_cm / cfg.history  # belt travel of one frame of history
+        self._seen = 0.0  # belt seen so far, in those frames
         self.roi_mask = self._roi_mask(roi)
         # A blob reaching outside this eroded mask touches the ROI border: it may be clipped.
         self.inner_mask = _erode(self.roi_mask, (3, 3))
@@ -155,11 +157,16 @@ class Detector:
         cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
         return mask
 
-    def detect(self, image: np.ndarray, learn: bool = True) -> list[Blob]:
+    def detect(self, image: np.ndarray, learn: bool = True,
+               travel_cm: float | None = None) -> list[Blob]:
         """Blobs in one frame. With learn=False (the belt is stopped) the background model is
-        left as it is. Frames that are no picture never get here: the sources reject them
-        (daemon.sources.integrity), and a busy frame is never refused."""
+        left as it is. travel_cm: how far the belt moves in a frame interval; MOG2 forgets in
+        belt travel (history_cm), and where it is not given each frame counts as history_cm /
+        history of it (OpenCV's own schedule). Frames that are no picture never
+        get here: the sources reject them (daemon.sources.integrity), and a busy frame is never
+        refused."""
         self.stats.frames += 1
+        share = self._share(learn, travel_cm)
         if image.shape[1] != self.width or image.shape[0] != self.height:
             image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
         small = cv2.resize(image, self.small_size, interpolation=cv2.INTER_AREA)
@@ -174,7 +181,7 @@ class Detector:
                 small = cv2.convertScaleAbs(small, alpha=gain)
                 grey = cv2.convertScaleAbs(grey, alpha=gain)
         self.grey = grey  # the belt's texture flow reads it (daemon/vision/belt_flow.py)
-        fg = self.mog.apply(small, learningRate=-1 if learn else 0)
+        fg = self.mog.apply(small, learningRate=self._mog_rate(share, travel_cm))
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
         mask = self._clean(cv2.bitwise_and(mask, self.roi_mask))
@@ -191,9 +198,34 @@ class Detector:
         self._free = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
-        if learn:
+        if share > 0:
+            # Frame by frame, not in travel: the belt model learns only where MOG2 sees no
+            # object, and what it must forget quickly is where MOG2 erred (an object taken in at
+            # the start). Forgetting in travel kept that for 12 s on a belt at 7 cm/s and 90 fps,
+            # and an entering potato, 111 from the belt, was dropped as faint against a spread of
+            # 42 (slow-large-90fps: centre in view 100 -> 97.02 %).
             self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
+
+    def _share(self, learn: bool, travel_cm: float | None) -> float:
+        """This frame's belt in reference frames (a frame of the belt history_cm / history
+        describes), counted into the belt seen so far."""
+        if not learn:
+            return 0.0
+        share = 1.0 if travel_cm is None else max(0.0, travel_cm) / self._reference_cm
+        self._seen += share
+        return share
+
+    def _mog_rate(self, share: float, travel_cm: float | None) -> float:
+        """MOG2's learning rate: OpenCV's 1 / min(2 n, history) with n counted in belt. A slow
+        belt at a high frame rate shows each pixel the same surface for hundreds of frames; a
+        per-frame rate takes a large uniform object into the background before it has crossed
+        the view (a 25 x 14 cm white part at 7 cm/s and 90 fps: never once whole)."""
+        if share == 0:
+            return 0.0
+        if travel_cm is None:
+            return -1.0  # OpenCV's own schedule, frame by frame
+        return min(1.0, share / min(2.0 * self._seen, float(self.cfg.history)))
 
     def _clean(self, mask: np.ndarray) -> np.ndarray:
         if self._open is not None:

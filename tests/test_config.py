@@ -34,6 +34,7 @@ def test_scene_contract_loads_with_paper_defaults(tmp_path):
     assert cfg.cameras.anterior.roi == ((0, 60), (640, 60), (640, 420), (0, 420))
     assert len(cfg.cameras.posterior.roi) == 4
     assert cfg.detect.history == 500 and cfg.detect.var_threshold == 16.0
+    assert cfg.detect.history_cm == pytest.approx(833.33, abs=0.01)  # 500 frames at 50 cm/s, 30 fps
     assert cfg.observe.tolerance == 1.0
     assert cfg.crops.size == 64
     # Files resolve beside the config, devices stay as they are.
@@ -64,6 +65,8 @@ def test_a_cameras_latency_is_read(tmp_path):
         (("roi = [0, 60, 640, 420]", "roi = [640, 60, 0, 420]"), "needs 0 <= x0 < x1"),
         (("roi = [0, 60, 640, 420]", "roi = [[1, 2], [3, 4]]"), "at least 3 points"),
         (("[belt]", "[detect]\nscale = 0.0\n[belt]"), "detect.scale: 0 is out of range (0.05..1]"),
+        (("[belt]", "[detect]\nhistory_cm = 0\n[belt]"),
+         "detect.history_cm: 0 is out of range (0..1e+06]"),
         (("[belt]", "[detect]\nmin_shading = 0.8\n[belt]"),
          "detect.min_shading: 0.8 is out of range 0..0.5"),
         (("[belt]", "[detect]\nmin_shading = -0.1\n[belt]"),

@@ -57,7 +57,7 @@ class DetectConfig:
     # The same memory in belt travel (500 frames of a belt moving 50 cm/s filmed at 30 fps),
     # which the daemon uses: MOG2 and the belt model forget in belt that has passed, not in
     # frames, so a large uniform object on a slow belt at a high frame rate is not taken into
-    # the background while it crosses the view (docs/detection.md).
+    # the background while it crosses the view (docs/detection.md). 0: forget frame by frame.
     history_cm: float = 500 * 50.0 / 30.0
     var_threshold: float = 16.0
     scale: float = 0.5  # MOG2 runs on a downscaled image; crops come from full resolution
@@ -456,7 +456,7 @@ def _detect(t: Table) -> DetectConfig:
     d = DetectConfig()
     cfg = DetectConfig(
         history=t.getint("history", d.history, minval=1, maxval=100000),
-        history_cm=t.getfloat("history_cm", d.history_cm, above=0.0, maxval=1e6),
+        history_cm=t.getfloat("history_cm", d.history_cm, minval=0.0, maxval=1e6),
         var_threshold=t.getfloat("var_threshold", d.var_threshold, above=0.0, maxval=1000.0),
         scale=t.getfloat("scale", d.scale, above=0.05, maxval=1.0),
         min_area_cm2=t.getfloat("min_area_cm2", d.min_area_cm2, minval=0.0, maxval=10000.0),

@@ -338,3 +338,6 @@ def test_a_large_uniform_part_on_a_slow_belt_is_not_taken_into_the_background():
     by_frames = _slow_belt_with_a_large_part(Detector(cfg, (160, 120), None, 3.0), None, 300)
     assert by_travel[1] > 100 and by_travel[0] == by_travel[1]
     assert by_frames[0] < by_frames[1] / 2
+    # history_cm = 0 asks for frame-by-frame forgetting, travel or not.
+    by_frames_again = Detector(replace(cfg, history_cm=0.0), (160, 120), None, 3.0)
+    assert _slow_belt_with_a_large_part(by_frames_again, 0.075, 300) == by_frames

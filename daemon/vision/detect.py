@@ -116,7 +116,8 @@ class Detector:
         self.mog = cv2.createBackgroundSubtractorMOG2(
             history=cfg.history, varThreshold=cfg.var_threshold, detectShadows=True
         )
-        self._reference_cm = cfg.history_cm / cfg.history  # belt travel of one frame of history
+        # Belt travel of one frame of history; 0: every frame counts as one (OpenCV's schedule).
+        self._reference_cm = cfg.history_cm / cfg.history
         self._seen = 0.0  # belt seen so far, in those frames
         self.roi_mask = self._roi_mask(roi)
         # A blob reaching outside this eroded mask touches the ROI border: it may be clipped.
@@ -212,7 +213,10 @@ class Detector:
         describes), counted into the belt seen so far."""
         if not learn:
             return 0.0
-        share = 1.0 if travel_cm is None else max(0.0, travel_cm) / self._reference_cm
+        if travel_cm is None or self._reference_cm == 0:
+            share = 1.0
+        else:
+            share = max(0.0, travel_cm) / self._reference_cm
         self._seen += share
         return share
 
@@ -223,7 +227,7 @@ class Detector:
         the view (a 25 x 14 cm white part at 7 cm/s and 90 fps: never once whole)."""
         if share == 0:
             return 0.0
-        if travel_cm is None:
+        if travel_cm is None or self._reference_cm == 0:
             return -1.0  # OpenCV's own schedule, frame by frame
         return min(1.0, share / min(2.0 * self._seen, float(self.cfg.history)))
 

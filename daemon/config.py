@@ -107,7 +107,8 @@ class CropConfig:
 
 
 AGGREGATES = ("mean", "logit", "max")
-COLOUR_INPUTS = ("rgb", "centred", "rgb+centred", "detail", "rgb+detail")
+# New inputs go at the end: a checkpoint records the index (daemon/learn/trainer.py _shape).
+COLOUR_INPUTS = ("rgb", "centred", "rgb+centred", "detail", "rgb+detail", "ratio", "rgb+ratio")
 HEADS = ("flat", "flat+max", "flat+anomaly")  # daemon/learn/net.py ProduceNet
 
 
@@ -129,11 +130,13 @@ class LearnConfig:
     # What the net sees of a crop's colour (daemon/learn/net.py ColourInput): "rgb", "centred"
     # (each pixel minus its object's mean colour: a bruise is a departure from the object's
     # own colour, whatever the kind), "detail" (each pixel minus its object's local mean, so
-    # the smooth shading of a round body drops out as well) or either with "rgb+" (six
-    # channels). "rgb+detail" by default: on the subtle task it gains 1.6 points over
+    # the smooth shading of a round body drops out as well), "ratio" (each pixel's relative
+    # departure from that local mean, so shading that multiplies drops out) or any of them with
+    # "rgb+" (six channels). "rgb+detail" by default: on the subtle task it gains 1.6 points over
     # "rgb+centred" tuned on and 0.4 held out, with more recall on both, and the rgb channels
     # keep the object's own colour (unripe green tomatoes among red ones differ in nothing
-    # else; docs/learning.md, "The colour input" and "Fourth pass").
+    # else; docs/learning.md, "The colour input" and "Fourth pass"). "rgb+ratio" tied it tuned
+    # on over three draws and lost held out at both (ninth pass).
     input_colour: str = "rgb+detail"
     batch: int = 32
     # RMSProp eta: ten times the paper's 1e-4. The paper's net sees each crop in 20 steps of its
@@ -167,7 +170,7 @@ class LearnConfig:
     # defect seen fainter than it was labelled. 0 turns it off: 0.5 fitted less offline without
     # generalising better (docs/learning.md, eighth pass).
     mix_within_class: float = 0.0
-    # The detail input's local mean is a Gaussian of sigma = input_size / detail_span
+    # The detail and ratio inputs' local mean is a Gaussian of sigma = input_size / detail_span
     # (daemon/learn/net.py ColourInput): 6 px at 48. 12 gained offline and lost prequentially
     # (it shows harmless small marks as sharply as small bruises; eighth pass).
     detail_span: float = 8.0

@@ -3,8 +3,8 @@
 The centring runs inside the net (daemon/learn/net.py ColourInput), so the exported ONNX model
 computes it itself from the raw crops the main process feeds it. These tests hold the two sides
 to one definition: numpy references of "each pixel minus its object's mean colour, black
-padding excluded" (and of the local mean, for "detail"), torch's version of them, and ONNX
-Runtime serving the exported model."""
+padding excluded" (and of the local mean, for "detail" and "ratio"), torch's version of them,
+and ONNX Runtime serving the exported model."""
 
 from __future__ import annotations
 
@@ -54,10 +54,10 @@ def centred_reference(crops: np.ndarray) -> np.ndarray:
     return ((x - mean) * mask * ColourInput.SCALE).transpose(0, 3, 1, 2)
 
 
-def detail_reference(crops: np.ndarray) -> np.ndarray:
-    """The documented "detail": each pixel minus the Gaussian-weighted mean of its object's own
-    pixels around it (sigma = side / DETAIL_SPAN, cut at 3 sigma), padding excluded and kept at
-    0; a direct sum over the window, in numpy."""
+def local_mean_reference(crops: np.ndarray) -> np.ndarray:
+    """N x S x S x 3 uint8 -> N x S x S x 3: the Gaussian-weighted mean of each pixel's object's
+    own pixels around it (sigma = side / DETAIL_SPAN, cut at 3 sigma), padding excluded; a direct
+    sum over the window, in numpy."""
     x = crops.astype(np.float64)
     n, s = x.shape[0], x.shape[1]
     mask = (x.max(axis=3) > 0).astype(np.float64)
@@ -73,10 +73,28 @@ def detail_reference(crops: np.ndarray) -> np.ndarray:
             w = weight[None, :, :]
             num = (xm[:, i:i + 2 * r + 1, j:j + 2 * r + 1] * w[..., None]).sum(axis=(1, 2))
             den = (mp[:, i:i + 2 * r + 1, j:j + 2 * r + 1] * w).sum(axis=(1, 2))
-            mean = num / np.maximum(den, 1e-3 * weight.sum())[:, None]
-            out[:, i, j] = (x[:, i, j] - mean) * mask[:, i, j, None]
+            out[:, i, j] = num / np.maximum(den, 1e-3 * weight.sum())[:, None]
     assert n == out.shape[0]
-    return (out * ColourInput.SCALE).transpose(0, 3, 1, 2)
+    return out
+
+
+def detail_reference(crops: np.ndarray) -> np.ndarray:
+    """The documented "detail": each pixel minus its local mean, padding kept at 0."""
+    x = crops.astype(np.float64)
+    mask = x.max(axis=3, keepdims=True) > 0
+    out = (x - local_mean_reference(crops)) * mask * ColourInput.SCALE
+    return out.transpose(0, 3, 1, 2)
+
+
+def ratio_reference(crops: np.ndarray) -> np.ndarray:
+    """The documented "ratio": each pixel over its local mean, minus 1, with the mean floored at
+    RATIO_FLOOR levels ((x - m) / max(m, floor), so a flat patch under the floor stays 0),
+    padding kept at 0."""
+    x = crops.astype(np.float64)
+    mask = x.max(axis=3, keepdims=True) > 0
+    mean = local_mean_reference(crops)
+    out = (x - mean) / np.maximum(mean, ColourInput.RATIO_FLOOR) * mask
+    return (out * ColourInput.RATIO_SCALE).transpose(0, 3, 1, 2)
 
 
 def trained(tmp_path: Path, colour: str, steps: int = 20, **keys: object) -> Trainer:
@@ -125,7 +143,66 @@ def test_the_nets_detail_is_the_documented_one() -> None:
     assert np.all(got[:, :, 0, 0] == 0)
 
 
-@pytest.mark.parametrize("colour", ["centred", "rgb+centred", "rgb+detail"])
+def test_the_nets_ratio_is_the_documented_one() -> None:
+    rng = np.random.default_rng(3)
+    # A dark fruit too (its red and green under the floor), so the floor is exercised.
+    crops = np.concatenate([fruit(rng, 2, spotted=True),
+                            fruit(rng, 1, colour=(20, 26, 150), spotted=True)])
+    mean = local_mean_reference(crops)
+    body = crops.max(axis=3) > 0
+    assert (mean[body] < ColourInput.RATIO_FLOOR).any() and (mean[body] > 100).any()
+    x = torch.from_numpy(to_nchw(crops))
+    expected = ratio_reference(crops)
+    got = ColourInput("ratio", SIZE)(x).numpy()
+    assert np.allclose(got, expected, atol=1e-4)
+    both = ColourInput("rgb+ratio", SIZE)(x).numpy()
+    assert both.shape[1] == 6 and np.allclose(both[:, 3:], expected, atol=1e-4)
+    assert np.allclose(both[:, :3], to_nchw(crops) / 255.0 - 0.5, atol=1e-6)
+    assert np.all(got[:, :, 0, 0] == 0)
+    assert np.isfinite(got).all() and got.min() >= -ColourInput.RATIO_SCALE - 1e-5
+    # The spot reads unlike the detail input: as a share of its skin, not in levels.
+    detail = ColourInput("detail", SIZE)(x).numpy()
+    assert float(np.abs(got - detail).max()) > 0.1
+
+
+def dome(spot_at: float | None, size: int = 48) -> np.ndarray:
+    """One fruit of uniform colour lit as a dome (the light falls from 1 in the middle to 0.4 at
+    the rim, and multiplies the albedo), with a round spot at 0.6 of the albedo `spot_at` px
+    right of the middle."""
+    yy, xx = np.mgrid[:size, :size].astype(np.float64)
+    r2 = ((xx - size / 2) ** 2 + (yy - size / 2) ** 2) / (0.44 * size) ** 2
+    body = r2 <= 1
+    albedo = np.ones((size, size))
+    if spot_at is not None:
+        spot = (xx - size / 2 - spot_at) ** 2 + (yy - size / 2) ** 2 <= 2.5 ** 2
+        albedo = np.where(spot, 0.6, 1.0)
+    img = np.array([90.0, 140.0, 170.0]) * (albedo * (1 - 0.6 * r2))[..., None]
+    return np.where(body[..., None], np.clip(np.round(img), 1, 255), 0).astype(np.uint8)[None]
+
+
+def test_ratio_keeps_a_spots_contrast_wherever_the_light_puts_it() -> None:
+    """Shading multiplies. The spot's contrast (the input with the spot minus the same fruit
+    without, at the spot) falls with the light under detail (by 1/3 where the light is at 0.69)
+    and barely moves under ratio; under ratio it is also the same in every channel, whatever the
+    skin's colour."""
+    size = 48
+    contrast: dict[str, list[np.ndarray]] = {"detail": [], "ratio": []}
+    for at in (0, 15):  # the middle (light 1.0) and near the rim (light 0.69)
+        x = torch.from_numpy(to_nchw(np.concatenate([dome(at, size), dome(None, size)])))
+        for mode in contrast:
+            out = ColourInput(mode, size)(x).numpy()
+            contrast[mode].append(out[0, :, size // 2, size // 2 + at]
+                                  - out[1, :, size // 2, size // 2 + at])
+    middle, rim = contrast["ratio"]
+    assert np.all(middle < -0.5) and np.all(rim < -0.5)
+    assert np.all(np.abs(rim / middle - 1) < 0.15)
+    assert np.ptp(middle) < 0.05 * abs(middle.mean())  # the same share in every channel
+    d_middle, d_rim = contrast["detail"]
+    assert np.all(d_middle / d_rim > 1.3)  # detail: the same spot reads a third fainter
+    assert np.ptp(d_middle) > 0.3 * abs(d_middle.mean())  # ... and in proportion to the channel
+
+
+@pytest.mark.parametrize("colour", ["centred", "rgb+centred", "rgb+detail", "ratio", "rgb+ratio"])
 def test_onnx_runtime_serves_what_torch_trained_on(tmp_path: Path, colour: str) -> None:
     trainer = trained(tmp_path, colour)
     predictor = served(tmp_path, trainer)
@@ -147,13 +224,14 @@ def test_the_key_changes_what_the_served_model_sees(tmp_path: Path) -> None:
         np.uint8)
     assert recoloured.min() >= 0 and int(crops[body[..., 0]].min()) > 30  # no clipping above
     p = {}
-    for colour in ("rgb", "centred", "rgb+centred", "rgb+detail"):
+    for colour in ("rgb", "centred", "rgb+centred", "rgb+detail", "rgb+ratio"):
         predictor = served(tmp_path / colour, trained(tmp_path / colour, colour))
         p[colour] = (predictor.predict(crops).p_remove, predictor.predict(recoloured).p_remove)
     assert abs(p["centred"][0] - p["centred"][1]) < 1e-5
     assert abs(p["rgb"][0] - p["rgb"][1]) > 1e-3
     assert abs(p["rgb+centred"][0] - p["rgb+centred"][1]) > 1e-3
     assert abs(p["rgb+detail"][0] - p["rgb+detail"][1]) > 1e-3
+    assert abs(p["rgb+ratio"][0] - p["rgb+ratio"][1]) > 1e-3
     assert LearnConfig().input_colour == "rgb+detail"
 
 
@@ -217,6 +295,19 @@ def test_the_detail_span_is_the_blurs_and_a_checkpoint_for_another_is_refused(
     trainer = trained(tmp_path, "rgb+detail", steps=2)
     trainer.save_checkpoint()
     assert len(trainer._shape()) == 7  # the shape as it was before the key existed
+    with pytest.raises(CheckpointError, match="shape"):
+        Trainer(replace(trainer.cfg, detail_span=12.0), tmp_path).load_checkpoint()
+    assert Trainer(replace(trainer.cfg), tmp_path).load_checkpoint()
+
+
+def test_a_ratio_checkpoint_is_refused_under_detail_and_under_another_span(
+        tmp_path: Path) -> None:
+    """Ratio and detail have the same tensors; the colour input's index (and the span, which
+    ratio's local mean uses too) in the checkpoint's shape is what tells them apart."""
+    trainer = trained(tmp_path, "rgb+ratio", steps=2)
+    trainer.save_checkpoint()
+    with pytest.raises(CheckpointError, match="shape"):
+        Trainer(replace(trainer.cfg, input_colour="rgb+detail"), tmp_path).load_checkpoint()
     with pytest.raises(CheckpointError, match="shape"):
         Trainer(replace(trainer.cfg, detail_span=12.0), tmp_path).load_checkpoint()
     assert Trainer(replace(trainer.cfg), tmp_path).load_checkpoint()

@@ -27,25 +27,46 @@ class ColourInput(nn.Module):
     """The net's first stage, on crops as they arrive (N x 3 x S x S, 0..255): "rgb" the colour
     itself, "centred" each pixel minus its object's own mean colour (black padding excluded, and
     kept at 0), "detail" each pixel minus its object's local mean colour (a Gaussian of
-    S / DETAIL_SPAN over the object's own pixels), and "rgb+centred" / "rgb+detail" the colour
-    and one of those as six channels.
+    S / DETAIL_SPAN over the object's own pixels), "ratio" each pixel's relative departure from
+    that local mean, (x - m) / max(m, RATIO_FLOOR), and "rgb+centred" / "rgb+detail" /
+    "rgb+ratio" the colour and one of those as six channels.
 
     Centred colour answers "a patch unlike the rest of this object" whatever the kind, which is
     what a bruise is (docs/learning.md, "What limits it"); it drops the absolute colour that tells
     kinds apart. Detail also drops the object's smooth shading (the dome's bright middle and
     dark rim, the highlight's spread), which on round produce is larger than a pale bruise's
-    contrast, and keeps what changes over a few pixels: a patch, its edge, a texture. It lives
+    contrast, and keeps what changes over a few pixels: a patch, its edge, a texture. But shading
+    multiplies (pixel = albedo x light), and detail subtracts: a bruise at 0.6 of its skin departs
+    by 40 % of the light where it lies, large in a dome's bright middle and small on its dark rim,
+    and what is left of the shading grows with the brightness too. Ratio divides by the local
+    mean instead, so to first order the light cancels and a bruise departs as much anywhere on
+    the body; the net did no better for it on the subtle clips (docs/learning.md, "Ninth
+    pass"). It lives
     inside the net, not in the main process's preprocessing, so the exported ONNX model computes
     it itself: the served model still takes crops as they are, the export's parity check covers
     it, and a model can never be fed the other input."""
 
     SCALE = 4.0 / 255.0  # a departure of 32 levels is 0.5, the spread of the rgb input
     DETAIL_SPAN = 8.0  # the local mean's sigma is the crop's side over this: 6 px at 48
+    # Ratio in the same units as detail on a mid-grey skin (128 levels: 128 * SCALE = 2): a
+    # relative departure of 1/4 is 0.5, the rgb input's spread. The bruise styles darken their
+    # skin to 0.4-0.85 of its brightness (daemon/sim/bruise.py STYLES), so a brown or purple
+    # bruise departs by -0.6 to -1, a pale tan one by about -0.3, rot by -1.2, wherever it lies.
+    # The simulated crops' skins are darker (local mean's median 55-59 levels), so ratio spreads
+    # 0.50 there against detail's 0.30; a scale of 1 was no better offline (ninth pass).
+    RATIO_SCALE = 2.0
+    # The local mean is floored at this many levels before dividing: the camera's noise (about 2
+    # levels) over 32 is 6 %, under the faintest bruise's 15 %, where a near-black channel (a
+    # tomato's blue, a shadowed rim) would turn noise into departures as large as a bruise's.
+    # Under the floor the ratio is detail over 32 levels, so it stays continuous and a flat
+    # patch stays 0; padding is 0 whatever the floor.
+    RATIO_FLOOR = 32.0
+    LOCAL = ("detail", "rgb+detail", "ratio", "rgb+ratio")  # the modes with a local mean
 
     def __init__(self, mode: str, size: int = 48, span: float = DETAIL_SPAN) -> None:
         super().__init__()
         self.mode = mode
-        self.channels = 3 if mode in ("rgb", "centred", "detail") else 6
+        self.channels = 3 if mode in ("rgb", "centred", "detail", "ratio") else 6
         sigma = size / span
         offset = torch.arange(size, dtype=torch.float32)
         offset = offset[:, None] - offset[None, :]
@@ -65,13 +86,16 @@ class ColourInput(nn.Module):
         if self.mode == "rgb":
             return rgb
         mask = (x.amax(dim=1, keepdim=True) > 0).to(x.dtype)
-        if self.mode in ("detail", "rgb+detail"):
+        if self.mode in self.LOCAL:
             mean = self._local_mean(x, mask)
         else:
             mean = (x * mask).sum(dim=(2, 3), keepdim=True) / mask.sum(
                 dim=(2, 3), keepdim=True).clamp(min=1.0)
-        departure = (x - mean) * mask * self.SCALE
-        return departure if self.mode in ("centred", "detail") else torch.cat(
+        if self.mode in ("ratio", "rgb+ratio"):
+            departure = (x - mean) * mask / mean.clamp(min=self.RATIO_FLOOR) * self.RATIO_SCALE
+        else:
+            departure = (x - mean) * mask * self.SCALE
+        return departure if self.mode in ("centred", "detail", "ratio") else torch.cat(
             [rgb, departure], dim=1)
 
 

@@ -27,7 +27,7 @@ from daemon.errors import DataError
 from daemon.learn.augment import Jitter, jitter, mix_within_class
 from daemon.learn.export import parity, to_onnx
 from daemon.learn.memory import TrainingMemory
-from daemon.learn.net import ProduceNet, build_net
+from daemon.learn.net import ColourInput, ProduceNet, build_net
 from daemon.serve.modelstore import Manifest, ModelStore, remove_stale_temporaries, write_atomic
 from daemon.serve.preprocess import to_nchw
 from daemon.storage import StorageGuard
@@ -259,7 +259,7 @@ class Trainer:
         # Likewise the head after it, and the detail input's span (in tenths) after that, each
         # only when it or one after it is not the old value: the detail's blur changes what the
         # net sees without changing a tensor's shape, so only this tells the two nets apart.
-        span = c.detail_span if "detail" in c.input_colour else OLD_DETAIL_SPAN
+        span = c.detail_span if c.input_colour in ColourInput.LOCAL else OLD_DETAIL_SPAN
         extra = [COLOUR_INPUTS.index(c.input_colour), HEADS.index(c.head), round(10 * span)]
         old = [0, 0, round(10 * OLD_DETAIL_SPAN)]
         while extra and extra[-1] == old[len(extra) - 1]:
@@ -339,7 +339,8 @@ class Trainer:
                 f"{path}: checkpoint is format {ck.get('format')} for a net of shape "
                 f"{tuple(ck.get('shape', ()))}, this vegbot needs format {CHECKPOINT_FORMAT} and "
                 f"the config asks for {shape} (input_size, kernel, conv1, conv2, fc, global_pool"
-                "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail"
+                "[, input_colour: 1 centred, 2 rgb+centred, 3 detail, 4 rgb+detail, 5 ratio, "
+                "6 rgb+ratio"
                 "[, head: 1 flat+max, 2 flat+anomaly[, detail_span x 10]]])"
             )
         try:

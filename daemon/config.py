@@ -1,6 +1,7 @@
 """The scene config (docs/contracts.md) plus detector, tracker, observer and crop settings.
 
-Defaults are the paper's values where the paper gives one (MOG2 as OpenCV ships it, tolerance d =
+Defaults are the paper's values where the paper gives one (MOG2 as OpenCV ships it, its memory
+counted in belt travel at our reference belt, docs/detection.md; tolerance d =
 radius of the circumscribing circle, 64x64 crops)."""
 
 from __future__ import annotations
@@ -53,11 +54,17 @@ class CamerasConfig:
 
 @dataclass(frozen=True)
 class DetectConfig:
-    history: int = 500  # OpenCV's MOG2 default, as in the paper: frames, where travel is unknown
-    # The same memory in belt travel (500 frames of a belt moving 50 cm/s filmed at 30 fps),
-    # which the daemon uses: MOG2 and the belt model forget in belt that has passed, not in
-    # frames, so a large uniform object on a slow belt at a high frame rate is not taken into
-    # the background while it crosses the view (docs/detection.md). 0: forget frame by frame.
+    # OpenCV's MOG2 default, as in the paper, in frames. The daemon uses it only with
+    # history_cm = 0; otherwise it sets MOG2's start-up alone.
+    history: int = 500
+    # MOG2's memory in belt travel (500 frames of a belt moving 50 cm/s filmed at 30 fps), which
+    # the daemon uses: MOG2 forgets in belt that has passed, not in frames, so a large uniform
+    # object on a slow belt at a high frame rate is not taken into the background while it
+    # crosses the view (docs/detection.md). In time that is history_cm / speed: 17 s at 50 cm/s,
+    # 2 minutes at 7 cm/s (a new shadow or lamp is taken in that slowly). For the first half of
+    # it (a minute at 7 cm/s) MOG2 is still a running mean and can take such an object in. The
+    # belt model still forgets frame by frame. 0: MOG2 forgets frame by frame too (OpenCV's
+    # schedule, history frames).
     history_cm: float = 500 * 50.0 / 30.0
     var_threshold: float = 16.0
     scale: float = 0.5  # MOG2 runs on a downscaled image; crops come from full resolution

@@ -341,3 +341,23 @@ def test_a_large_uniform_part_on_a_slow_belt_is_not_taken_into_the_background():
     # history_cm = 0 asks for frame-by-frame forgetting, travel or not.
     by_frames_again = Detector(replace(cfg, history_cm=0.0), (160, 120), None, 3.0)
     assert _slow_belt_with_a_large_part(by_frames_again, 0.075, 300) == by_frames
+
+
+def test_mog2_learns_at_opencvs_rate_counted_in_belt_travel():
+    # 500 frames of 5/3 cm each (50 cm/s at 30 fps): OpenCV's 1 / min(2 n, 500), n in frames of
+    # that much belt, and never above a first frame's 1/2 (at 1 OpenCV would start afresh).
+    reference = DetectConfig().history_cm / DetectConfig().history
+
+    def rates(travel_cm, frames, cfg=None):
+        det = Detector(cfg or DetectConfig(), (64, 48), None, PPC)
+        return [det._mog_rate(det._share(True, travel_cm), travel_cm) for _ in range(frames)]
+
+    at_reference = rates(reference, 400)
+    assert at_reference[0] == pytest.approx(0.5) and at_reference[9] == pytest.approx(1 / 20)
+    assert at_reference[-1] == pytest.approx(1 / 500)
+    slow = rates(reference / 10, 3000)  # a tenth of the travel a frame: a tenth of the rate
+    assert slow[0] == pytest.approx(0.5) and slow[-1] == pytest.approx(1 / 5000)
+    assert max(rates(1e6, 3)) == 0.5
+    assert rates(reference / 10, 2, replace(DetectConfig(), history_cm=0.0)) == [-1.0, -1.0]
+    det = Detector(DetectConfig(), (64, 48), None, PPC)
+    assert det._mog_rate(det._share(False, reference), reference) == 0.0

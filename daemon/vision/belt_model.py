@@ -4,7 +4,9 @@ A moving belt shows every pixel a stream of belt surface: grain, wear, seams, st
 time, a pixel's mean is the belt's colour under that pixel's light (vignetting, rails, floor
 included) and its spread is the belt's own variation there. Something on the belt is an object
 only if it stands out of that spread, and by a contrast a camera can trust: a faint stain or a
-seam travelling with the belt is part of the belt's spread; produce is not.
+seam travelling with the belt, where MOG2 does not flag it, is part of the belt's spread; produce
+is not. (What MOG2 flags is kept out of the spread, marks included: the spread is the belt's
+between objects.)
 
 The model learns only where no object lies, so an object that moves slowly, or a large uniform
 one whose inside looks the same frame after frame, is not learned into the belt (a per-pixel
@@ -22,7 +24,7 @@ import cv2
 import numpy as np
 
 # Learning rates per frame: the belt's mean and spread settle over a few seconds of belt at
-# 30 fps; under an object, twenty times slower.
+# 30 fps; under an object the mean twenty times slower, the spread not at all.
 RATE = 0.02
 RATE_UNDER_OBJECT = RATE / 20
 # A pixel's own spread is floored at sensor noise plus compression (grey levels, BGR distance),

@@ -23,6 +23,9 @@ from daemon.vision.split import split_blob
 # at those pixels (seams, stains and grain travelling with the belt are that spread).
 MIN_CONTRAST = 18.0
 MIN_CONTRAST_SPREADS = 3.0
+# MOG2's learning rate is never above OpenCV's own for a first frame (1 / 2): at 1 OpenCV throws
+# its model away and starts afresh.
+MAX_MOG_RATE = 0.5
 # A blob is a piece of a band across the belt (a splice, a seam, a painted stripe) when the rest
 # of the belt across from it, outside any foreground, carries at least this share of the blob's
 # own difference from the belt (both taken relative to the belt just before and after it along
@@ -229,7 +232,8 @@ class Detector:
             return 0.0
         if travel_cm is None or self._reference_cm == 0:
             return -1.0  # OpenCV's own schedule, frame by frame
-        return min(1.0, share / min(2.0 * self._seen, float(self.cfg.history)))
+        # At most OpenCV's own first-frame rate: at 1 OpenCV starts its model afresh.
+        return min(MAX_MOG_RATE, share / min(2.0 * self._seen, float(self.cfg.history)))
 
     def _clean(self, mask: np.ndarray) -> np.ndarray:
         if self._open is not None:

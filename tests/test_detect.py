@@ -4,7 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from daemon.config import DetectConfig
+from daemon.config import DetectConfig, parse_config
+from daemon.runtime.pipeline import build_pipeline
+from daemon.sources.source import Frame
 from daemon.vision.detect import Detector
 from daemon.vision.exposure import ExposureGain
 from daemon.vision.shadow import ShadowSide
@@ -361,3 +363,20 @@ def test_mog2_learns_at_opencvs_rate_counted_in_belt_travel():
     assert rates(reference / 10, 2, replace(DetectConfig(), history_cm=0.0)) == [-1.0, -1.0]
     det = Detector(DetectConfig(), (64, 48), None, PPC)
     assert det._mog_rate(det._share(False, reference), reference) == 0.0
+
+
+def test_the_pipeline_hands_the_detector_each_frames_belt_travel():
+    # A belt at 7 cm/s filmed at 90 fps moves 0.078 cm a frame, 4.7 % of the 5/3 cm a frame of
+    # MOG2's history describes: the daemon's detector must count it so, not as a whole frame.
+    cfg = parse_config({
+        "belt": {"speed_cm_s": 7.0},
+        "cameras": {"fps": 90.0, "distance_cm": 90.0, "px_per_cm": 12.0,
+                    "anterior": {"source": "a.mp4"}, "posterior": {"source": "p.mp4"}},
+        "learn": {"enabled": False},
+    })
+    pipeline = build_pipeline(cfg, None)
+    bg = belt()
+    for k in range(50):
+        pipeline.process("anterior", Frame(k, k / 90.0, bg))
+    seen = pipeline.cameras["anterior"].detector._seen
+    assert seen == pytest.approx(50 * (7.0 / 90.0) / (cfg.detect.history_cm / cfg.detect.history))

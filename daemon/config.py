@@ -54,8 +54,8 @@ class CamerasConfig:
 
 @dataclass(frozen=True)
 class DetectConfig:
-    # OpenCV's MOG2 default, as in the paper, in frames. The daemon uses it only with
-    # history_cm = 0; otherwise it sets MOG2's start-up alone.
+    # OpenCV's MOG2 default, as in the paper, in frames. Used only with history_cm = 0 (and by
+    # callers that give no travel, as unit tests do); otherwise history_cm alone sets the memory.
     history: int = 500
     # MOG2's memory in belt travel (500 frames of a belt moving 50 cm/s filmed at 30 fps), which
     # the daemon uses: MOG2 forgets in belt that has passed, not in frames, so a large uniform

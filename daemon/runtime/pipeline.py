@@ -207,7 +207,7 @@ class Pipeline:
         self.frames[name] += 1
         moving = self.belt.speed_cm_s >= self.cfg.detect.freeze_below_cm_s
         t = self.clock(frame)
-        # The background models forget in belt travel, not frames (Detector.detect).
+        # MOG2 forgets in belt travel, not frames (Detector.detect, [detect] history_cm).
         travel_cm = self.belt.speed_cm_s / self.cfg.cameras.fps
         blobs = cam.detector.detect(frame.image, learn=moving, travel_cm=travel_cm)
         crops = None

@@ -38,7 +38,10 @@ def test_sim_watchdog_drops_outputs_unfed_and_refuses_until_restarted(sim: SimIo
         on = time.monotonic()
         assert wait_for(lambda: sim.coils(1, 1) == [False], 2)
         (t_on, t_off), = pulses(sim.edges(), 1)
-        assert 0.2 <= t_off - t_on < 0.25 and t_on >= on - 0.05
+        # The timer runs from the feed, stamped when the request arrives, a few microseconds
+        # before the coil's edge is stamped by the write it carries: the pulse may be short of
+        # 200 ms by that much (199.98 ms in one CI run), never by a millisecond.
+        assert 0.199 <= t_off - t_on < 0.25 and t_on >= on - 0.05
         assert sim.watchdog()["status"] == watchdog.EXPIRED
         with pytest.raises(DeviceException) as exc:
             bus.write_coil(1, True)

@@ -119,28 +119,27 @@ def served(tmp_path: Path, trainer: Trainer) -> Predictor:
     return predictor
 
 
-def test_the_nets_centring_is_the_documented_one() -> None:
-    crops = fruit(np.random.default_rng(1), 5)
+def assert_input_is(mode: str, crops: np.ndarray, expected: np.ndarray, atol: float) -> np.ndarray:
+    """The mode's channels are `expected`, "rgb+" + mode's are the colour and then those, and the
+    padding stays 0; returns the mode's output."""
     x = torch.from_numpy(to_nchw(crops))
-    expected = centred_reference(crops)
-    got = ColourInput("centred")(x).numpy()
-    assert np.allclose(got, expected, atol=1e-5)
-    both = ColourInput("rgb+centred")(x).numpy()
-    assert both.shape[1] == 6
-    assert np.allclose(both[:, 3:], expected, atol=1e-5)
+    got = ColourInput(mode, SIZE)(x).numpy()
+    assert np.allclose(got, expected, atol=atol)
+    both = ColourInput("rgb+" + mode, SIZE)(x).numpy()
+    assert both.shape[1] == 6 and np.allclose(both[:, 3:], expected, atol=atol)
     assert np.allclose(both[:, :3], to_nchw(crops) / 255.0 - 0.5, atol=1e-6)
     assert np.all(got[:, :, 0, 0] == 0)  # the padding stays 0, whatever the object's colour
+    return got
+
+
+def test_the_nets_centring_is_the_documented_one() -> None:
+    crops = fruit(np.random.default_rng(1), 5)
+    assert_input_is("centred", crops, centred_reference(crops), 1e-5)
 
 
 def test_the_nets_detail_is_the_documented_one() -> None:
     crops = fruit(np.random.default_rng(2), 3, spotted=True)
-    x = torch.from_numpy(to_nchw(crops))
-    expected = detail_reference(crops)
-    got = ColourInput("detail", SIZE)(x).numpy()
-    assert np.allclose(got, expected, atol=1e-4)
-    both = ColourInput("rgb+detail", SIZE)(x).numpy()
-    assert both.shape[1] == 6 and np.allclose(both[:, 3:], expected, atol=1e-4)
-    assert np.all(got[:, :, 0, 0] == 0)
+    assert_input_is("detail", crops, detail_reference(crops), 1e-4)
 
 
 def test_the_nets_ratio_is_the_documented_one() -> None:
@@ -151,17 +150,10 @@ def test_the_nets_ratio_is_the_documented_one() -> None:
     mean = local_mean_reference(crops)
     body = crops.max(axis=3) > 0
     assert (mean[body] < ColourInput.RATIO_FLOOR).any() and (mean[body] > 100).any()
-    x = torch.from_numpy(to_nchw(crops))
-    expected = ratio_reference(crops)
-    got = ColourInput("ratio", SIZE)(x).numpy()
-    assert np.allclose(got, expected, atol=1e-4)
-    both = ColourInput("rgb+ratio", SIZE)(x).numpy()
-    assert both.shape[1] == 6 and np.allclose(both[:, 3:], expected, atol=1e-4)
-    assert np.allclose(both[:, :3], to_nchw(crops) / 255.0 - 0.5, atol=1e-6)
-    assert np.all(got[:, :, 0, 0] == 0)
+    got = assert_input_is("ratio", crops, ratio_reference(crops), 1e-4)
     assert np.isfinite(got).all() and got.min() >= -ColourInput.RATIO_SCALE - 1e-5
     # The spot reads unlike the detail input: as a share of its skin, not in levels.
-    detail = ColourInput("detail", SIZE)(x).numpy()
+    detail = ColourInput("detail", SIZE)(torch.from_numpy(to_nchw(crops))).numpy()
     assert float(np.abs(got - detail).max()) > 0.1
 
 

@@ -352,7 +352,7 @@ def test_mog2_learns_at_opencvs_rate_counted_in_belt_travel():
 
     def rates(travel_cm, frames, cfg=None):
         det = Detector(cfg or DetectConfig(), (64, 48), None, PPC)
-        return [det._mog_rate(det._share(True, travel_cm), travel_cm) for _ in range(frames)]
+        return [det._mog_rate(True, travel_cm) for _ in range(frames)]
 
     at_reference = rates(reference, 400)
     assert at_reference[0] == pytest.approx(0.5) and at_reference[9] == pytest.approx(1 / 20)
@@ -362,7 +362,7 @@ def test_mog2_learns_at_opencvs_rate_counted_in_belt_travel():
     assert max(rates(1e6, 3)) == 0.5
     assert rates(reference / 10, 2, replace(DetectConfig(), history_cm=0.0)) == [-1.0, -1.0]
     det = Detector(DetectConfig(), (64, 48), None, PPC)
-    assert det._mog_rate(det._share(False, reference), reference) == 0.0
+    assert det._mog_rate(False, reference) == 0.0 and det._mog_rate(True, 0.0) == 0.0
 
 
 def test_the_pipeline_hands_the_detector_each_frames_belt_travel():

@@ -170,7 +170,7 @@ class Detector:
         get here: the sources reject them (daemon.sources.integrity), and a busy frame is never
         refused."""
         self.stats.frames += 1
-        share = self._share(learn, travel_cm)
+        rate = self._mog_rate(learn, travel_cm)
         if image.shape[1] != self.width or image.shape[0] != self.height:
             image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
         small = cv2.resize(image, self.small_size, interpolation=cv2.INTER_AREA)
@@ -185,7 +185,7 @@ class Detector:
                 small = cv2.convertScaleAbs(small, alpha=gain)
                 grey = cv2.convertScaleAbs(grey, alpha=gain)
         self.grey = grey  # the belt's texture flow reads it (daemon/vision/belt_flow.py)
-        fg = self.mog.apply(small, learningRate=self._mog_rate(share, travel_cm))
+        fg = self.mog.apply(small, learningRate=rate)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
         _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
         mask = self._clean(cv2.bitwise_and(mask, self.roi_mask))
@@ -202,7 +202,7 @@ class Detector:
         self._free = None
         blobs = self._blobs(mask, small, ready)
         self.stats.blobs += len(blobs)
-        if share > 0:
+        if rate != 0:  # 0: frozen (the belt stands, or did not move this frame)
             # Frame by frame, not in travel: the belt model learns only where MOG2 sees no
             # object, and what it must forget quickly is where MOG2 erred (an object taken in at
             # the start). Forgetting in travel kept that for 12 s on a belt at 7 cm/s and 90 fps,
@@ -211,27 +211,21 @@ class Detector:
             self.belt.learn(coarse, dist, self.belt.coarse(mask))
         return blobs
 
-    def _share(self, learn: bool, travel_cm: float | None) -> float:
-        """This frame's belt in reference frames (a frame of the belt history_cm / history
-        describes), counted into the belt seen so far."""
+    def _mog_rate(self, learn: bool, travel_cm: float | None) -> float:
+        """MOG2's learning rate this frame: 0 frozen, -1 OpenCV's own 1 / min(2 n, history)
+        frame by frame (no travel given, or history_cm = 0), and otherwise the same with n
+        counted in frames of history_cm / history cm of belt. A slow belt at a high frame rate
+        shows each pixel the same surface for hundreds of frames; a per-frame rate takes a large
+        uniform object into the background before it has crossed the view (a 25 x 14 cm white
+        part at 7 cm/s and 90 fps: never once whole)."""
         if not learn:
             return 0.0
         if travel_cm is None or self._reference_cm == 0:
-            share = 1.0
-        else:
-            share = max(0.0, travel_cm) / self._reference_cm
+            return -1.0
+        share = max(0.0, travel_cm) / self._reference_cm  # this frame's belt, in those frames
         self._seen += share
-        return share
-
-    def _mog_rate(self, share: float, travel_cm: float | None) -> float:
-        """MOG2's learning rate: OpenCV's 1 / min(2 n, history) with n counted in belt. A slow
-        belt at a high frame rate shows each pixel the same surface for hundreds of frames; a
-        per-frame rate takes a large uniform object into the background before it has crossed
-        the view (a 25 x 14 cm white part at 7 cm/s and 90 fps: never once whole)."""
         if share == 0:
             return 0.0
-        if travel_cm is None or self._reference_cm == 0:
-            return -1.0  # OpenCV's own schedule, frame by frame
         # At most OpenCV's own first-frame rate: at 1 OpenCV starts its model afresh.
         return min(MAX_MOG_RATE, share / min(2.0 * self._seen, float(self.cfg.history)))
 

@@ -132,6 +132,7 @@ class Detector:
         self.min_radius_small = 0.7 * px_per_cm * self._sx  # no produce is thinner than 1.4 cm
         self._open = _kernel(cfg.open_px * self._sx)
         self._close = _kernel(cfg.close_px * self._sx)
+        self._work = self._work_window()
         self._exposure = ExposureGain()
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
@@ -161,6 +162,23 @@ class Detector:
         cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
         return mask
 
+    def _work_window(self) -> tuple[slice, slice]:
+        """The rows and columns of the detector's image that MOG2, the mask's cleaning and the
+        blob search need: the region of interest's bounding box, grown by as far as cleaning can
+        carry a blob outside the region (an opening's dilation, then a closing's dilation and
+        the reach of its erosion), so that every pixel of the window comes out as on the whole
+        image and every pixel outside it is empty. Each MOG2 pixel is its own model, so nothing
+        else changes; off a belt band of 3/4 of the frame, a quarter of the costliest step is
+        saved."""
+        ys, xs = np.nonzero(self.roi_mask)
+        if len(ys) == 0:
+            return slice(0, self.small_size[1]), slice(0, self.small_size[0])
+        reach = 1 + sum(k.shape[0] // 2 * n for k, n in ((self._open, 1), (self._close, 2))
+                        if k is not None)
+        w, h = self.small_size
+        return (slice(max(0, int(ys.min()) - reach), min(h, int(ys.max()) + 1 + reach)),
+                slice(max(0, int(xs.min()) - reach), min(w, int(xs.max()) + 1 + reach)))
+
     def detect(self, image: np.ndarray, learn: bool = True,
                travel_cm: float | None = None) -> list[Blob]:
         """Blobs in one frame. With learn=False (the belt is stopped) the background model is
@@ -185,12 +203,16 @@ class Detector:
                 small = cv2.convertScaleAbs(small, alpha=gain)
                 grey = cv2.convertScaleAbs(grey, alpha=gain)
         self.grey = grey  # the belt's texture flow reads it (daemon/vision/belt_flow.py)
-        fg = self.mog.apply(small, learningRate=rate)
+        rows, cols = self._work
+        fg = self.mog.apply(small[rows, cols], learningRate=rate)
         # Certain foreground only: MOG2 marks shadows 127, the paper keeps mask == max.
-        _, mask = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
-        mask = self._clean(cv2.bitwise_and(mask, self.roi_mask))
+        _, window = cv2.threshold(fg, 254, 255, cv2.THRESH_BINARY)
+        window = self._clean(cv2.bitwise_and(window, self.roi_mask[rows, cols]))
         if self.cfg.faint_bodies:
-            mask = cv2.bitwise_or(mask, self._faint_bodies(fg, mask))
+            window = cv2.bitwise_or(window, self._faint_bodies(
+                fg, window, self.roi_mask[rows, cols]))
+        mask = np.zeros_like(self.roi_mask)
+        mask[rows, cols] = window
         coarse = self.belt.coarse(small)
         dist = self.belt.distance(coarse)
         ready = self.belt.frames > 1
@@ -200,7 +222,7 @@ class Detector:
         self._frame = (coarse, mask) if ready else None
         self._diff = self._grid_fg = self._line_sums = None
         self._free = None
-        blobs = self._blobs(mask, small, ready)
+        blobs = self._blobs(mask, window, small, ready)
         self.stats.blobs += len(blobs)
         if rate != 0:  # 0: frozen (the belt stands, or did not move this frame)
             # Frame by frame, not in travel: the belt model learns only where MOG2 sees no
@@ -236,15 +258,19 @@ class Detector:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
         return mask
 
-    def _faint_bodies(self, fg: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def _faint_bodies(self, fg: np.ndarray, mask: np.ndarray,
+                      roi: np.ndarray | None = None) -> np.ndarray:
         """Regions of MOG2 foreground or shadow (fg >= 127), cleaned and filled, that hold
         scattered certain foreground (FAINT_CERTAIN_SHARE) but less than a blob's worth of it
-        in the cleaned mask: where MOG2 is torn between the two over a whole body."""
-        region = self._clean(cv2.bitwise_and(cv2.inRange(fg, 100, 255), self.roi_mask))
+        in the cleaned mask: where MOG2 is torn between the two over a whole body. roi: the
+        region of interest over the same pixels as fg (default: the whole image's)."""
+        if roi is None:
+            roi = self.roi_mask
+        region = self._clean(cv2.bitwise_and(cv2.inRange(fg, 100, 255), roi))
         bodies = np.zeros_like(mask)
         if not region.any():
             return bodies
-        certain = cv2.bitwise_and(cv2.inRange(fg, 250, 255), self.roi_mask)
+        certain = cv2.bitwise_and(cv2.inRange(fg, 250, 255), roi)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=8)
         for i in range(1, n):
             x, y, w, h, area = (int(v) for v in stats[i])
@@ -369,14 +395,19 @@ class Detector:
         h, w = piece.shape
         return bool(np.any(piece & (self.inner_mask[y : y + h, x : x + w] == 0)))
 
-    def _blobs(self, mask: np.ndarray, small: np.ndarray, ready: bool) -> list[Blob]:
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    def _blobs(self, mask: np.ndarray, window: np.ndarray, small: np.ndarray,
+               ready: bool) -> list[Blob]:
+        """mask: the cleaned foreground; window: the same over the work window (nothing lies
+        outside it), where the blobs are looked for."""
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(window, connectivity=8)
+        y0, x0 = self._work[0].start, self._work[1].start
         blobs: list[Blob] = []
         for i in range(1, n):
-            x, y, w, h, area = (int(v) for v in stats[i])
+            wx, wy, w, h, area = (int(v) for v in stats[i])
             if area < self.min_area_small:
                 continue
-            piece = (labels[y : y + h, x : x + w] == i).astype(np.uint8)
+            piece = (labels[wy : wy + h, wx : wx + w] == i).astype(np.uint8)
+            x, y = wx + x0, wy + y0
             if self.cfg.drop_thin and self._thin(piece) and not self._at_border(piece, x, y):
                 self.stats.thin += 1
                 continue

@@ -44,6 +44,10 @@ class BeltModel:
         """The detector's image (or mask) on this model's grid: every other pixel. Aliasing does
         no harm here: what is asked of the model is medians over blobs and averages over time."""
         h, w = self.shape
+        if image.ndim == 3 and image.shape[:2] == (2 * h, 2 * w):
+            # The same pixels (nearest neighbour at exactly half size takes pixel 2i), but
+            # OpenCV copies a colour image five times faster than numpy's strided copy.
+            return cv2.resize(image, (w, h), interpolation=cv2.INTER_NEAREST)
         return np.ascontiguousarray(image[: 2 * h : 2, : 2 * w : 2])
 
     def difference(self, coarse: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 from daemon.config import DetectConfig, Point
 from daemon.vision.belt_model import BeltModel
 from daemon.vision.exposure import ExposureGain
+from daemon.vision.fastmedian import median
 from daemon.vision.shading import fit_shading
 from daemon.vision.shadow import RING_CM, ShadowSide, ring_lean
 from daemon.vision.split import split_blob
@@ -194,7 +195,7 @@ class Detector:
         small = cv2.resize(image, self.small_size, interpolation=cv2.INTER_AREA)
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
         sample = grey[::4, ::4][self._sample]
-        belt_median = max(1.0, float(np.median(sample)))
+        belt_median = max(1.0, median(sample))
         self._colour_scale = 128.0 / belt_median
         if self.cfg.normalize_brightness:
             gain = self._exposure.gain(sample)
@@ -291,8 +292,8 @@ class Detector:
         # The belt model's grid is every other pixel of the detector's image.
         gy = (ys + y) // 2
         gx = (xs + x) // 2
-        d = float(np.median(self._dist[gy, gx]))
-        spread = float(np.median(self._spread[gy, gx]))
+        d = median(self._dist[gy, gx])
+        spread = median(self._spread[gy, gx])
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
 
     def _in_band(self, part: np.ndarray, x: int, y: int) -> bool:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from daemon.vision.fastmedian import median
+
 RATE = 0.05  # per frame: the reference follows a scene change within a second or two
 STEADY_SHARE = 0.25  # the share of sampled pixels, least variable first, that set the gain
 GAIN_RANGE = (0.25, 4.0)
@@ -29,17 +31,17 @@ class ExposureGain:
         if self._ref is None or self._var is None:
             self._ref = x.copy()
             self._var = np.zeros_like(x)
-            self._level = max(1.0, float(np.median(x)))
+            self._level = max(1.0, median(x))
             return 1.0
         # Clipped pixels stay put whatever the light does: they say nothing about the gain.
         var = np.where((self._ref > 5.0) & (self._ref < 250.0), self._var, np.inf)
         k = max(1, int(STEADY_SHARE * x.size))
         steady = np.argpartition(var, k - 1)[:k]
         ratio = x[steady] / np.maximum(self._ref[steady], 1.0)
-        gain = 1.0 / max(float(np.median(ratio)), 1e-3)
+        gain = 1.0 / max(median(ratio), 1e-3)
         gain = min(GAIN_RANGE[1], max(GAIN_RANGE[0], gain))
         d = x * gain - self._ref
         self._ref += RATE * d
-        self._ref *= self._level / max(1.0, float(np.median(self._ref)))
+        self._ref *= self._level / max(1.0, median(self._ref))
         self._var += RATE * (d * d - self._var)
         return gain

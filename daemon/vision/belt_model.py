@@ -56,11 +56,10 @@ class BeltModel:
             return np.zeros((*self.shape, 3), np.float32)
         return np.asarray(cv2.subtract(coarse.astype(np.float32), self.mean), np.float32)
 
-    def distance(self, coarse: np.ndarray) -> np.ndarray:
-        """BGR distance of each grid pixel from the belt's mean there (float32 h x w)."""
-        if self.mean is None:
-            return np.zeros(self.shape, np.float32)
-        d = cv2.subtract(coarse.astype(np.float32), self.mean)
+    def distance(self, difference: np.ndarray) -> np.ndarray:
+        """BGR distance of each grid pixel from the belt's mean there (float32 h x w), from
+        that frame's `difference`."""
+        d = difference
         squared = cv2.transform(cv2.multiply(d, d), _SUM_CHANNELS)
         return np.asarray(cv2.sqrt(squared), np.float32).reshape(self.shape)
 

@@ -138,11 +138,11 @@ class Detector:
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
-        # For the band test, made from this frame only when a blob gets that far: the frame on
-        # the grid and its foreground mask; the grid frame minus the belt mean (BGR float32);
+        # For the band test: this frame on the grid and its foreground mask, and the grid frame
+        # minus the belt mean (BGR float32); made from them only when a blob gets that far:
         # foreground or outside the ROI, on the grid.
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
-        self._diff: np.ndarray | None = None
+        self._diff: np.ndarray = np.zeros((*self.belt.shape, 3), np.float32)
         self._grid_fg: np.ndarray | None = None
         self._line_sums: tuple[np.ndarray, np.ndarray] | None = None
         self._grid_roi = self.belt.coarse(self.roi_mask) > 0
@@ -215,13 +215,15 @@ class Detector:
         mask = np.zeros_like(self.roi_mask)
         mask[rows, cols] = window
         coarse = self.belt.coarse(small)
-        dist = self.belt.distance(coarse)
+        diff = self.belt.difference(coarse)
+        dist = self.belt.distance(diff)
         ready = self.belt.frames > 1
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
         self._frame = (coarse, mask) if ready else None
-        self._diff = self._grid_fg = self._line_sums = None
+        self._diff = diff
+        self._grid_fg = self._line_sums = None
         self._free = None
         blobs = self._blobs(mask, window, small, ready)
         self.stats.blobs += len(blobs)
@@ -307,16 +309,23 @@ class Detector:
         belt carry too (0 where that cannot be told)."""
         if self._frame is None:
             return 0.0
-        coarse, mask = self._frame
-        if self._diff is None:
-            self._diff = self.belt.difference(coarse)
+        _, mask = self._frame
         if self._grid_fg is None:
             self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
         if self._line_sums is None:
             # Per line across the belt, running totals (from the first line) of the difference
             # and the count of free belt pixels: any run of lines is then two subtractions.
             free = ~self._grid_fg
-            sums = (self._diff * free[..., None]).sum(axis=self._across)
+            # The difference where the belt is free, zero elsewhere, summed line by line: the
+            # same sums as numpy's masked product and sum, at a fifth of the cost.
+            on_free = np.zeros_like(self._diff)
+            cv2.copyTo(self._diff, free.view(np.uint8), on_free)
+            h, w = free.shape
+            if self._across == 0:
+                sums = cv2.reduce(on_free.reshape(h, w * 3), 0, cv2.REDUCE_SUM,
+                                  dtype=cv2.CV_32F).reshape(w, 3)
+            else:
+                sums = cv2.reduce(on_free, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32F).reshape(h, 3)
             counts = free.sum(axis=self._across).astype(np.float64)
             zero = np.zeros((1, 3))
             self._line_sums = (

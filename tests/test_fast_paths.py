@@ -1,6 +1,7 @@
 """The detector's fast paths give exactly what the plain forms give: a speed-up that changed a
 value would change detections silently (tools/bench_pipeline.py measures the speed)."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -74,3 +75,15 @@ def test_working_on_the_regions_box_finds_the_blobs_the_whole_image_finds(faint_
         assert a == b
         found += len(a)
     assert found >= 80
+
+
+def test_blob_labels_are_16_bit_only_where_no_mask_can_overflow_them():
+    small = Detector(DetectConfig(), (640, 480), None, PPC)  # 320 x 240: at most 19 200 blobs
+    large = Detector(DetectConfig(scale=1.0), (1280, 960), None, PPC)  # at most 307 200
+    assert small._label_type == cv2.CV_16U
+    assert large._label_type == cv2.CV_32S
+    # The worst mask the small one can see, one pixel in every 2 x 2, is labelled in full.
+    specks = np.zeros((240, 320), np.uint8)
+    specks[::2, ::2] = 255
+    n, *_ = cv2.connectedComponentsWithStats(specks, connectivity=8, ltype=small._label_type)
+    assert n - 1 == 120 * 160

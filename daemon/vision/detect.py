@@ -134,6 +134,11 @@ class Detector:
         self._open = _kernel(cfg.open_px * self._sx)
         self._close = _kernel(cfg.close_px * self._sx)
         self._work = self._work_window()
+        # 16-bit labels where they cannot overflow (8-connected blobs are at most one in every
+        # 2 x 2 pixels): OpenCV labels them twice as fast as 32-bit ones, the same labels.
+        rows, cols = self._work
+        most = -(-(rows.stop - rows.start) // 2) * -(-(cols.stop - cols.start) // 2)
+        self._label_type = cv2.CV_16U if most < 2**16 else cv2.CV_32S
         self._exposure = ExposureGain()
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
@@ -409,7 +414,8 @@ class Detector:
                ready: bool) -> list[Blob]:
         """mask: the cleaned foreground; window: the same over the work window (nothing lies
         outside it), where the blobs are looked for."""
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(window, connectivity=8)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(window, connectivity=8,
+                                                               ltype=self._label_type)
         y0, x0 = self._work[0].start, self._work[1].start
         blobs: list[Blob] = []
         for i in range(1, n):

@@ -25,13 +25,14 @@ import cv2
 from daemon.config import load_config
 from daemon.observe import Observer
 from daemon.runtime import pipeline
-from daemon.runtime.pipeline import CAMERAS, build_pipeline
+from daemon.runtime.pipeline import CAMERAS, Camera, build_pipeline
 from daemon.sources.source import Frame, open_source
 from daemon.vision import crops
 from daemon.vision.detect import Detector
+from daemon.vision.marks import MarkFilter
 from daemon.vision.track import Tracker
 
-STAGES = ("detect", "crops", "track", "observe")
+STAGES = ("detect", "crops", "track", "belt", "marks", "observe")
 
 
 def timed(stage: str, fn: Callable[..., Any], acc: dict[str, float]) -> Callable[..., Any]:
@@ -59,15 +60,20 @@ def decode_all(cfg: Any) -> tuple[list[tuple[str, Frame]], float]:
 
 def run_once(cfg: Any, frames: list[tuple[str, Frame]]) -> tuple[float, dict[str, float]]:
     acc: dict[str, float] = defaultdict(float)
+    # belt: the odometer (the tracks' speed samples, and the belt's texture flow where no whole
+    # view measured a frame); marks: the filter of what came round again with the belt loop.
     patches = [
         (Detector, "detect"),
         (Tracker, "update"),
+        (Camera, "measure_belt"),
+        (MarkFilter, "detections"),
         (Observer, "update"),
     ]
     saved = [(cls, name, getattr(cls, name)) for cls, name in patches]
     saved_crop = pipeline.crop_object
     try:
-        for (cls, name, fn), stage in zip(saved, ("detect", "track", "observe"), strict=True):
+        stages = ("detect", "track", "belt", "marks", "observe")
+        for (cls, name, fn), stage in zip(saved, stages, strict=True):
             setattr(cls, name, timed(stage, fn, acc))
         pipeline.crop_object = timed("crops", crops.crop_object, acc)  # type: ignore[assignment]
         pipe = build_pipeline(cfg, None)

@@ -454,3 +454,32 @@ def test_whole_views_at_the_same_stamp_replace_a_cut_blobs_sample():
     a, b = run(True), run(False)
     assert a.odometer(59 / FPS) == pytest.approx(b.odometer(59 / FPS), abs=1e-9)
     assert a.speed_cm_s == pytest.approx(b.speed_cm_s, abs=1e-9)
+
+
+def test_the_fast_forms_give_the_exact_forms_results() -> None:
+    """The odometer's quick medians and significance tests (speed, not behaviour): the same
+    median as statistics.median, the same decisions as pinv and statistics.stdev."""
+    import statistics
+
+    from daemon.vision import belt as b
+
+    rng = random.Random(7)
+    window = b._Window(25)
+    for k in range(200):
+        window.append(rng.choice([0.0, 1.0, rng.random(), rng.gauss(0, 3)]))
+        kept = list(window._order)
+        assert window.median() == statistics.median(kept), k
+    for _ in range(500):
+        n = rng.randint(4, 31)
+        tau = np.array(sorted(rng.uniform(-1.0, 0.0) for _ in range(n - 1)) + [0.0])
+        quad = np.vander(tau, 3)
+        var, a = rng.uniform(1e-6, 1.0), rng.uniform(-5.0, 5.0)
+        limit = 2.0 * 2.0 * float(np.sqrt(max(float(var * np.linalg.pinv(quad.T @ quad)[0, 0]),
+                                                 0.0)))
+        for acc in (a, limit, limit * (1 + 1e-12), limit * (1 - 1e-12)):
+            exact = abs(acc) > limit
+            assert b._bent(acc, var, tau, quad) == exact
+        xs = [rng.gauss(0, 1) for _ in range(n)]
+        sd = statistics.stdev(xs)
+        for d in (rng.gauss(0, 3), 2.0 * sd, 2.0 * sd * (1 + 1e-12), -2.0 * sd):
+            assert b._out_of_scatter(d, xs) == (abs(d) > 2.0 * sd)

@@ -10,11 +10,40 @@ import bisect
 import math
 import statistics
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 _AXES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+
+
+class _Window:
+    """The last `size` values, with a sorted copy beside them: the odometer takes the median
+    of its residuals every tick, and a sort of 200-300 values each time cost more than the
+    rest of the tick. The median is statistics.median's, to the bit."""
+
+    def __init__(self, size: int) -> None:
+        self._order: deque[float] = deque(maxlen=size)
+        self._sorted: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self._order)
+
+    def append(self, x: float) -> None:
+        if len(self._order) == self._order.maxlen:
+            del self._sorted[bisect.bisect_left(self._sorted, self._order[0])]
+        self._order.append(x)
+        bisect.insort(self._sorted, x)
+
+    def extend(self, xs: Iterable[float]) -> None:
+        for x in xs:
+            self.append(x)
+
+    def median(self) -> float:
+        s = self._sorted
+        i = len(s) // 2
+        return s[i] if len(s) % 2 else (s[i - 1] + s[i]) / 2
 
 
 @dataclass(frozen=True)
@@ -151,9 +180,9 @@ class BeltMotion:
         # will be after this one.
         self._held: _Held | None = None
         self._held_next: _Held | None = None
-        self._residuals: deque[float] = deque(maxlen=200)
+        self._residuals = _Window(200)
         self._noise = 0.0
-        self._fit_rms: deque[float] = deque(maxlen=300)  # residual of each tick's full fit
+        self._fit_rms = _Window(300)  # residual of each tick's full fit
         self._fit_noise = 0.0  # their median: how well a parabola fits this belt as a rule
         self.samples = 0
         self._rejected_closed = 0
@@ -173,6 +202,10 @@ class BeltMotion:
         self._coarse_resid: deque[float] = deque(maxlen=200)
         self._whole: tuple[float, float] | None = None  # (t, velocity) of the last whole view
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
+        # The last reading at or beyond the last tick, (t, odometer): each track asks for the
+        # travel to the frame's time, and all the odometer's state changes in `advance` only,
+        # which forgets it.
+        self._ahead: tuple[float, float] | None = None
 
     @property
     def nominal_cm_s(self) -> float:
@@ -200,6 +233,13 @@ class BeltMotion:
         """Close the clock tick at t with the belt velocities measured over the frame interval
         that ends at t. A second call at the same t (the other camera's frame) adds its samples
         to the same tick."""
+        self._ahead = None
+        try:
+            self._advance(t, samples_cm_s)
+        finally:
+            self._ahead = None
+
+    def _advance(self, t: float, samples_cm_s: list[float]) -> None:
         if not self._t:
             self._t.append(t)
             self._odo.append(0.0)
@@ -223,9 +263,9 @@ class BeltMotion:
             self._odo.append(self._extrapolate(t))
             self._v.append(None)
             if len(self._residuals) >= 10:
-                self._noise = 1.4826 * statistics.median(self._residuals)
+                self._noise = 1.4826 * self._residuals.median()
             if self._fit_rms:
-                self._fit_noise = statistics.median(self._fit_rms)
+                self._fit_noise = self._fit_rms.median()
             if self._t[-1] - self._t[0] > self._history_s * 1.5:
                 cut = bisect.bisect_left(self._t, self._t[-1] - self._history_s)
                 del self._t[:cut], self._odo[:cut], self._v[:cut]
@@ -392,19 +432,35 @@ class BeltMotion:
     def _fit(self, last: float) -> None:
         """Speed and acceleration at the last knot: over the steady window where the belt ran
         steady (`_steady`), else the short fit (`_fit_short`)."""
-        self._fit_short(last)
         steady = self._steady() if len(self._residuals) >= 10 else None
         if steady is not None:
+            # The short fit is overruled: of it only its residual is kept (`_fit_noise`).
+            self._fit_short(last, residual_only=True)
             self.speed_cm_s, self.accel_cm_s2, self._reach_s = steady, 0.0, 0.0
+        else:
+            self._fit_short(last)
 
-    def _fit_short(self, last: float) -> None:
+    def _parabola(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """The least-squares parabola through the last n knots, in time and odometer from the
+        last one: tau, odo, the design matrix, its coefficients and their residual's squares."""
+        tau = np.array(self._t[-n:]) - self._t[-1]
+        odo = np.array(self._odo[-n:]) - self._odo[-1]
+        quad = np.empty((n, 3))  # np.vander(tau, 3), the same values, without its overhead
+        quad[:, 0] = tau * tau
+        quad[:, 1] = tau
+        quad[:, 2] = 1.0
+        coef, *_ = np.linalg.lstsq(quad, odo, rcond=None)
+        resid = odo - quad @ coef
+        return tau, odo, quad, coef, float(resid @ resid)
+
+    def _fit_short(self, last: float, residual_only: bool = False) -> None:
         """Speed and acceleration at the last knot: a parabola through the odometer over the
         last fit_s (knots without a measurement lie on the prediction). Where it does not fit
         (its residual well above the usual, so the belt changed course inside the window: a
         ramp began or ended) the window shrinks tick by tick, down to the last segment alone.
         The acceleration is kept only where it stands out of the fit's own noise (twice its
         standard error); otherwise a straight line: a steady belt's speed is not bent by
-        noise."""
+        noise. residual_only: record the full window's residual (`_fit_rms`), no more."""
         n = 1
         start = self._t[-1] - self._fit_s
         while n < len(self._t) and (self._t[-n - 1] >= start or n <= self.MIN_FIT):
@@ -412,23 +468,20 @@ class BeltMotion:
         usual = self.NOISE_TOL * self._fit_noise + 1e-6
         first = True
         while n > self.MIN_FIT:
-            tau = np.array(self._t[-n:]) - self._t[-1]
-            odo = np.array(self._odo[-n:]) - self._odo[-1]
-            quad = np.vander(tau, 3)
-            coef, *_ = np.linalg.lstsq(quad, odo, rcond=None)
-            resid = odo - quad @ coef
-            rms = math.sqrt(float(resid @ resid) / (n - 3))
+            tau, odo, quad, coef, rss = self._parabola(n)
+            rms = math.sqrt(rss / (n - 3))
             if first:
                 self._fit_rms.append(rms)
                 first = False
+                if residual_only:
+                    return
             if rms <= usual:
                 a = 2.0 * float(coef[0])
                 # Until the samples' scatter is known (10 residuals), no acceleration: the
                 # residual of a parabola through the first few knots says little of their
                 # noise, and on one object's samples it bent the speed to a stop, or below zero.
                 known = len(self._residuals) >= 10
-                cov = rms * rms * np.linalg.pinv(quad.T @ quad)
-                if not known or abs(a) <= 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
+                if not known or not _bent(a, rms * rms, tau, quad):
                     line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
                     self.speed_cm_s, self.accel_cm_s2, self._reach_s = float(line[0]), 0.0, 0.0
                 else:
@@ -454,13 +507,8 @@ class BeltMotion:
         n = len(self._t) - bisect.bisect_left(self._t, self._t[-1] - self._steady_s)
         if n <= 2 * self.MIN_FIT or self._t[-1] - self._t[-n] < 2 * self._fit_s:
             return None
-        tau = np.array(self._t[-n:]) - self._t[-1]
-        odo = np.array(self._odo[-n:]) - self._odo[-1]
-        quad = np.vander(tau, 3)
-        coef, *_ = np.linalg.lstsq(quad, odo, rcond=None)
-        resid = odo - quad @ coef
-        cov = float(resid @ resid) / (n - 3) * np.linalg.pinv(quad.T @ quad)
-        if abs(2.0 * float(coef[0])) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):
+        tau, odo, quad, coef, rss = self._parabola(n)
+        if _bent(2.0 * float(coef[0]), rss / (n - 3), tau, quad):
             return None
         line, *_ = np.linalg.lstsq(quad[:, 1:], odo, rcond=None)
         speed = float(line[0])
@@ -471,10 +519,10 @@ class BeltMotion:
         # ticks about it (twice their standard deviation, as for the acceleration), and
         # several samples saw it: one object's sample can be its blob's edge, not the belt.
         v = [x for x in self._v[-n:] if x is not None]
-        if len(v) > 2 * self.MIN_FIT and len(self._open) >= 2 and self._v[-1] is not None:
-            sd = statistics.stdev(x - speed for x in v)
-            if abs(self._v[-1] - speed) > 2.0 * sd:
-                return None
+        last = self._v[-1]
+        if (len(v) > 2 * self.MIN_FIT and len(self._open) >= 2 and last is not None
+                and _out_of_scatter(last - speed, [x - speed for x in v])):
+            return None
         return speed
 
     # --- a coarse sample (the jets' plan, docs/jets.md "Fire time") --------------------------
@@ -583,7 +631,11 @@ class BeltMotion:
         if not self._t:
             return 0.0
         if t >= self._t[-1]:
-            return self._odo[-1] + self._extrapolate(t) - self._extrapolate(self._t[-1])
+            if self._ahead is not None and self._ahead[0] == t:
+                return self._ahead[1]
+            odo = self._odo[-1] + self._extrapolate(t) - self._extrapolate(self._t[-1])
+            self._ahead = (t, odo)
+            return odo
         i = bisect.bisect_right(self._t, t)
         if i == 0:
             return self._odo[0]
@@ -610,3 +662,48 @@ class BeltMotion:
 
     def travel(self, t0: float, t1: float) -> float:
         return self.odometer(t1) - self.odometer(t0)
+
+
+# The odometer's fits ran numpy's SVD (pinv) and statistics' exact rational arithmetic (stdev)
+# every tick, for a comparison each: they cost more than all the rest of the tick. The same
+# quantities in closed floating-point form decide every comparison but a knife-edge one (within
+# a relative _MARGIN, far wider than the two forms' rounding), which is left to the exact form,
+# so each decision is the one pinv or stdev gives, to the bit.
+_MARGIN = 1e-6
+
+
+def _bent(a: float, var: float, tau: np.ndarray, quad: np.ndarray) -> bool:
+    """Whether an acceleration a stands out of a parabola fit's noise: |a| above twice its
+    standard error, sqrt(var * pinv(quad.T @ quad)[0, 0]) (var: the residual's variance)."""
+    limit = 2.0 * 2.0 * math.sqrt(max(var * _inv00(tau.tolist()), 0.0))
+    if abs(abs(a) - limit) > _MARGIN * limit:
+        return abs(a) > limit
+    cov = var * np.linalg.pinv(quad.T @ quad)
+    return abs(a) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0))
+
+
+def _inv00(tau: list[float]) -> float:
+    """inv(V.T @ V)[0, 0] for V = np.vander(tau, 3): one over what is left of tau^2 once
+    regressed on tau and 1 (centred, so nothing cancels much). NaN where the design is near
+    singular, for pinv to decide."""
+    n = len(tau)
+    m1 = sum(tau) / n
+    m2 = sum(x * x for x in tau) / n
+    suu = suw = sww = 0.0
+    for x in tau:
+        u, w = x - m1, x * x - m2
+        suu += u * u
+        suw += u * w
+        sww += w * w
+    left = sww - suw * suw / suu if suu > 0.0 else 0.0
+    return 1.0 / left if left > 1e-9 * sww else math.nan
+
+
+def _out_of_scatter(d: float, xs: list[float]) -> bool:
+    """Whether |d| > 2 statistics.stdev(xs)."""
+    n = len(xs)
+    mean = sum(xs) / n
+    limit = 2.0 * math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
+    if abs(abs(d) - limit) > _MARGIN * limit:
+        return abs(d) > limit
+    return abs(d) > 2.0 * statistics.stdev(xs)

@@ -133,6 +133,9 @@ class BeltFlow:
         # Each spectrum cell's frequency (cycles a pixel) on each axis, for the phase ramps.
         self._fx = np.fft.fftfreq(w)
         self._fy = np.fft.fftfreq(h)
+        # The first read of each shift is at a whole pixel: its ramps, kept (`_ramps`).
+        self._ramps_x: dict[float, np.ndarray] = {}
+        self._ramps_y: dict[float, np.ndarray] = {}
         self.measured = 0
         self.refused = 0
 
@@ -177,7 +180,10 @@ class BeltFlow:
         allowed shifts, refined to a fraction of a pixel; None where no peak stands out."""
         cross: np.ndarray = cv2.mulSpectrums(b, a, 0, conjB=True)
         mag: np.ndarray = cv2.magnitude(cross[..., 0], cross[..., 1])
-        cross = cross / (mag + np.float32(1e-9))[..., None]  # the phase alone
+        # The phase alone. (cv2.divide by both channels: numpy's division by the one,
+        # broadcast, was 2.5 times as slow; the quotients are the same.)
+        denom = mag + np.float32(1e-9)
+        cross = cv2.divide(cross, cv2.merge((denom, denom)))
         surface = cv2.idft(cross, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
         rms = cv2.norm(surface) / math.sqrt(surface.size)
         if rms <= 0.0:
@@ -200,12 +206,11 @@ class BeltFlow:
         # So the shift found so far is taken out of the spectrum as a phase ramp and what is
         # left, a fraction of a pixel, is read at zero; twice, as the first read is biased too.
         spectrum = cross.view(np.complex64)[..., 0]
-        steps = np.array([-1.0, 0.0, 1.0])
         for _ in range(REFINE):
             # The ramp is separable, so the nine values of the surface around zero are two
             # small matrix products, not a transform.
-            ex = np.exp(2j * np.pi * self._fx[:, None] * (dx + steps[None, :])).astype(np.complex64)
-            ey = np.exp(2j * np.pi * self._fy[:, None] * (dy + steps[None, :])).astype(np.complex64)
+            ex = _ramps(self._fx, dx, self._ramps_x)
+            ey = _ramps(self._fy, dy, self._ramps_y)
             z = (ey.T @ spectrum @ ex).real  # z[j, i]: the surface at (steps[i], steps[j])
             dx += _vertex(float(z[1, 0]), float(z[1, 1]), float(z[1, 2]))
             dy += _vertex(float(z[0, 1]), float(z[1, 1]), float(z[2, 1]))
@@ -277,6 +282,22 @@ class _Seen:
             self._spectrum = cv2.dft(self._moving, flags=cv2.DFT_COMPLEX_OUTPUT)
             self._moving = None
         return self._spectrum
+
+
+_STEPS = np.array([-1.0, 0.0, 1.0])
+
+
+def _ramps(freqs: np.ndarray, shift: float, kept: dict[float, np.ndarray]) -> np.ndarray:
+    """The phase ramps exp(2 pi i f (shift + step)), one column for each of the three steps
+    around shift. The complex exponentials cost as much as the rest of a refinement, and a
+    whole-pixel shift (the first read) recurs frame after frame: those are kept in `kept`."""
+    ramps = kept.get(shift)
+    if ramps is None:
+        ramps = np.exp(2j * np.pi * freqs[:, None] * (shift + _STEPS[None, :])).astype(np.complex64)
+        if shift.is_integer():
+            ramps.flags.writeable = False
+            kept[shift] = ramps
+    return ramps
 
 
 def _vertex(lo: float, mid: float, hi: float) -> float:

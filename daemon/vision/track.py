@@ -515,12 +515,15 @@ class Tracker:
         return along - track.last.blob.radius / self.geom.px_per_cm > self.geom.half_view_cm()
 
     def _emit(self, track: Track, events: list[DetectionEvent], final: bool) -> None:
-        if len(track.obs) < self.cfg.min_hits:
+        pending = track.obs[track.emitted :]
+        if len(track.obs) < self.cfg.min_hits or not pending:
             return
-        full = track.full_views()
-        if not full and not final:
+        if not final and all(o.blob.clipped for o in track.obs):
             return  # wait: a full view may still come and place the clipped ones
-        for obs in track.obs[track.emitted :]:
+        # Only a clipped view is placed by the full ones: every track, every frame, listed
+        # them all for nothing otherwise.
+        full = track.full_views() if any(o.blob.clipped for o in pending) else []
+        for obs in pending:
             events.append(self._detection(track, obs, full))
         track.emitted = len(track.obs)
 

@@ -143,9 +143,9 @@ class Detector:
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
-        # For the band test: this frame on the grid and its foreground mask, and the grid frame
-        # minus the belt mean (BGR float32); made from them only when a blob gets that far:
-        # foreground or outside the ROI, on the grid.
+        # For the band test: this frame and its foreground mask, both on the grid, and the grid
+        # frame minus the belt mean (BGR float32); made from them only when a blob gets that
+        # far: foreground or outside the ROI, on the grid.
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._diff: np.ndarray = np.zeros((*self.belt.shape, 3), np.float32)
         self._grid_fg: np.ndarray | None = None
@@ -226,7 +226,8 @@ class Detector:
         if ready:
             self._dist = dist
             self._spread = self.belt.spread()
-        self._frame = (coarse, mask) if ready else None
+        grid_mask = self.belt.coarse(mask)
+        self._frame = (coarse, grid_mask) if ready else None
         self._diff = diff
         self._grid_fg = self._line_sums = None
         self._free = None
@@ -238,7 +239,7 @@ class Detector:
             # the start). Forgetting in travel kept that for 12 s on a belt at 7 cm/s and 90 fps,
             # and an entering potato, 111 from the belt, was dropped as faint against a spread of
             # 42 (slow-large-90fps: centre in view 100 -> 97.02 %).
-            self.belt.learn(coarse, dist, self.belt.coarse(mask))
+            self.belt.learn(coarse, dist, grid_mask)
         return blobs
 
     def _mog_rate(self, learn: bool, travel_cm: float | None) -> float:
@@ -293,30 +294,38 @@ class Detector:
             cv2.drawContours(bodies[y : y + h, x : x + w], contours, -1, 255, -1)
         return bodies
 
-    def _stands_out(self, part: np.ndarray, x: int, y: int) -> bool:
-        """Whether a blob is more than a mark of the belt: see MIN_CONTRAST."""
+    @staticmethod
+    def _grid_cells(part: np.ndarray, x: int, y: int) -> tuple[np.ndarray, np.ndarray]:
+        """The belt model's grid cell (row, column) under each of a blob's pixels, one entry a
+        pixel: the grid is every other pixel of the detector's image."""
         ys, xs = np.nonzero(part)
-        # The belt model's grid is every other pixel of the detector's image.
-        gy = (ys + y) // 2
-        gx = (xs + x) // 2
+        return (ys + y) // 2, (xs + x) // 2
+
+    def _stands_out(self, part: np.ndarray, x: int, y: int,
+                    cells: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+        """Whether a blob is more than a mark of the belt: see MIN_CONTRAST. cells: its
+        `_grid_cells`, where already at hand."""
+        gy, gx = self._grid_cells(part, x, y) if cells is None else cells
         d = median(self._dist[gy, gx])
         spread = median(self._spread[gy, gx])
         return d >= max(MIN_CONTRAST, MIN_CONTRAST_SPREADS * spread)
 
-    def _in_band(self, part: np.ndarray, x: int, y: int) -> bool:
+    def _in_band(self, part: np.ndarray, x: int, y: int,
+                 cells: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
         """Whether a blob is a piece of a band across the belt: see BAND_SHARE. MOG2 sees a
         splice or a stripe in pieces; each piece alone looks like a flat object, but no object
         lies on the belt all the way across with the same colour."""
-        return self._band_share(part, x, y) >= BAND_SHARE
+        return self._band_share(part, x, y, cells) >= BAND_SHARE
 
-    def _band_share(self, part: np.ndarray, x: int, y: int) -> float:
+    def _band_share(self, part: np.ndarray, x: int, y: int,
+                    cells: tuple[np.ndarray, np.ndarray] | None = None) -> float:
         """The share of a blob's difference from the belt that the rest of its lines across the
         belt carry too (0 where that cannot be told)."""
         if self._frame is None:
             return 0.0
-        _, mask = self._frame
+        _, grid_mask = self._frame
         if self._grid_fg is None:
-            self._grid_fg = (self.belt.coarse(mask) > 0) | ~self._grid_roi
+            self._grid_fg = (grid_mask > 0) | ~self._grid_roi
         if self._line_sums is None:
             # Per line across the belt, running totals (from the first line) of the difference
             # and the count of free belt pixels: any run of lines is then two subtractions.
@@ -338,8 +347,7 @@ class Detector:
                 np.concatenate([[0.0], np.cumsum(counts)]),
             )
         cum_sum, cum_n = self._line_sums
-        ys, xs = np.nonzero(part)
-        gy, gx = (ys + y) // 2, (xs + x) // 2
+        gy, gx = self._grid_cells(part, x, y) if cells is None else cells
         along = gx if self._across == 0 else gy  # grid lines (columns or rows) the blob spans
         lo, hi = int(along.min()), int(along.max()) + 1
         n_lines = len(cum_n) - 1
@@ -427,10 +435,11 @@ class Detector:
             if self.cfg.drop_thin and self._thin(piece) and not self._at_border(piece, x, y):
                 self.stats.thin += 1
                 continue
-            if ready and not self._stands_out(piece, x, y):
+            cells = self._grid_cells(piece, x, y) if ready else None
+            if ready and not self._stands_out(piece, x, y, cells):
                 self.stats.faint += 1
                 continue
-            if ready and self._in_band(piece, x, y):
+            if ready and self._in_band(piece, x, y, cells):
                 self.stats.bands += 1
                 continue
             if ready and self.cfg.min_shading > 0 and self._flat(piece, x, y, small, mask):

@@ -469,9 +469,14 @@ def test_the_fast_forms_give_the_exact_forms_results() -> None:
         window.append(rng.choice([0.0, 1.0, rng.random(), rng.gauss(0, 3)]))
         kept = list(window._order)
         assert window.median() == statistics.median(kept), k
-    for _ in range(500):
+    for k in range(600):
         n = rng.randint(4, 31)
         tau = np.array(sorted(rng.uniform(-1.0, 0.0) for _ in range(n - 1)) + [0.0])
+        if k % 3 == 0:  # knots in near pairs (two cameras stamped microseconds apart), short
+            pairs = sorted(rng.uniform(-0.05, 0.0) for _ in range((n + 1) // 2))
+            gap = 10.0 ** rng.uniform(-6.0, -3.0)
+            tau = np.array(sorted(x + d for x in pairs for d in (0.0, gap))[:n])
+            tau = tau - tau[-1]
         quad = np.vander(tau, 3)
         var, a = rng.uniform(1e-6, 1.0), rng.uniform(-5.0, 5.0)
         limit = 2.0 * 2.0 * float(np.sqrt(max(float(var * np.linalg.pinv(quad.T @ quad)[0, 0]),

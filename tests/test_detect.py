@@ -257,7 +257,7 @@ def test_a_body_mog2_is_torn_over_is_a_candidate_but_a_cast_shadow_and_a_stain_a
     stain = (xx - 260) ** 2 + (yy - 120) ** 2 <= 20**2
     fg[stain] = np.where(rng.random(stain.sum()) < 0.03, 255, 127)
     mask = det._clean(cv2.inRange(fg, 254, 255))
-    bodies = det._faint_bodies(fg, mask)
+    bodies = det._faint_bodies(fg, mask, det.roi_mask)
     n, _, stats, centres = cv2.connectedComponentsWithStats(bodies)
     assert n == 2  # background and the plum only
     assert abs(centres[1][0] - 60) <= 1 and abs(centres[1][1] - 120) <= 1

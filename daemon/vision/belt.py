@@ -21,7 +21,9 @@ _AXES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0
 class _Window:
     """The last `size` values, with a sorted copy beside them: the odometer takes the median
     of its residuals every tick, and a sort of 200-300 values each time cost more than the
-    rest of the tick. The median is statistics.median's, to the bit."""
+    rest of the tick. The median is statistics.median's, to the bit, for values that are not
+    NaN (residuals of finite samples; a NaN would be deleted from the sorted copy by bisection
+    at the wrong place)."""
 
     def __init__(self, size: int) -> None:
         self._order: deque[float] = deque(maxlen=size)
@@ -204,7 +206,7 @@ class BeltMotion:
         self._innov: deque[tuple[float, float]] = deque(maxlen=300)  # (squared, its gap s)
         # The last reading at or beyond the last tick, (t, odometer): each track asks for the
         # travel to the frame's time, and all the odometer's state changes in `advance` only,
-        # which forgets it.
+        # which forgets it. (So speed_cm_s and accel_cm_s2 are set nowhere else.)
         self._ahead: tuple[float, float] | None = None
 
     @property
@@ -682,21 +684,34 @@ def _bent(a: float, var: float, tau: np.ndarray, quad: np.ndarray) -> bool:
     return abs(a) > 2.0 * 2.0 * math.sqrt(max(float(cov[0, 0]), 0.0))
 
 
+# The closed form answers only where G = V.T @ V (V = np.vander(tau, 3)) is this well
+# conditioned: det(G) / trace(G)^3 bounds its smallest eigenvalue over its largest from below, so
+# above 1e-8 both forms are good to ~1e-8 relative (far inside _MARGIN), and pinv, which drops
+# only eigenvalues under 1e-15 of the largest, inverts G whole. Below it (knots in near pairs,
+# two cameras stamped microseconds apart, few of them) pinv decides.
+_WELL_CONDITIONED = 1e-8
+
+
 def _inv00(tau: list[float]) -> float:
     """inv(V.T @ V)[0, 0] for V = np.vander(tau, 3): one over what is left of tau^2 once
-    regressed on tau and 1 (centred, so nothing cancels much). NaN where the design is near
-    singular, for pinv to decide."""
+    regressed on tau and 1 (centred, so nothing cancels much). NaN where the design is not well
+    conditioned (_WELL_CONDITIONED), for pinv to decide."""
     n = len(tau)
     m1 = sum(tau) / n
     m2 = sum(x * x for x in tau) / n
-    suu = suw = sww = 0.0
+    suu = suw = sww = s4 = 0.0
     for x in tau:
         u, w = x - m1, x * x - m2
         suu += u * u
         suw += u * w
         sww += w * w
+        s4 += x**4
     left = sww - suw * suw / suu if suu > 0.0 else 0.0
-    return 1.0 / left if left > 1e-9 * sww else math.nan
+    trace = s4 + n * m2 + n
+    det = n * suu * left  # det(G): n times the centred 2 x 2 Gram matrix's determinant
+    if left <= 0.0 or det <= _WELL_CONDITIONED * trace**3:
+        return math.nan
+    return 1.0 / left
 
 
 def _out_of_scatter(d: float, xs: list[float]) -> bool:

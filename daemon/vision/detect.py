@@ -134,18 +134,16 @@ class Detector:
         self._open = _kernel(cfg.open_px * self._sx)
         self._close = _kernel(cfg.close_px * self._sx)
         self._work = self._work_window()
-        # 16-bit labels where they cannot overflow (8-connected blobs are at most one in every
-        # 2 x 2 pixels): OpenCV labels them twice as fast as 32-bit ones, the same labels.
         rows, cols = self._work
-        most = -(-(rows.stop - rows.start) // 2) * -(-(cols.stop - cols.start) // 2)
-        self._label_type = cv2.CV_16U if most < 2**16 else cv2.CV_32S
+        self._label_type = label_type(rows.stop - rows.start, cols.stop - cols.start)
         self._exposure = ExposureGain()
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
-        # For the band test: this frame and its foreground mask, both on the grid, and the grid
-        # frame minus the belt mean (BGR float32); made from them only when a blob gets that
-        # far: foreground or outside the ROI, on the grid.
+        # For the band test, every frame: this frame and its foreground mask, both on the grid,
+        # and the grid frame minus the belt mean (BGR float32). Made from them only when a blob
+        # gets that far (`_grid_fg`, `_line_sums`): foreground or outside the ROI, on the grid,
+        # and the line sums.
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._diff: np.ndarray = np.zeros((*self.belt.shape, 3), np.float32)
         self._grid_fg: np.ndarray | None = None
@@ -267,14 +265,11 @@ class Detector:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
         return mask
 
-    def _faint_bodies(self, fg: np.ndarray, mask: np.ndarray,
-                      roi: np.ndarray | None = None) -> np.ndarray:
+    def _faint_bodies(self, fg: np.ndarray, mask: np.ndarray, roi: np.ndarray) -> np.ndarray:
         """Regions of MOG2 foreground or shadow (fg >= 127), cleaned and filled, that hold
         scattered certain foreground (FAINT_CERTAIN_SHARE) but less than a blob's worth of it
         in the cleaned mask: where MOG2 is torn between the two over a whole body. roi: the
-        region of interest over the same pixels as fg (default: the whole image's)."""
-        if roi is None:
-            roi = self.roi_mask
+        region of interest over the same pixels as fg."""
         region = self._clean(cv2.bitwise_and(cv2.inRange(fg, 100, 255), roi))
         bodies = np.zeros_like(mask)
         if not region.any():
@@ -488,6 +483,15 @@ class Detector:
         b, g, r = (c * self._colour_scale for c in cv2.mean(colour, mask=part)[:3])
         return Blob(cx, cy, w + pad, h + pad, angle, area, clipped, bx, by, (b, g, r),
                     clipped_along)
+
+
+def label_type(h: int, w: int) -> int:
+    """The label type for the blobs of an h x w mask: 16 bits where they cannot overflow,
+    which OpenCV labels twice as fast as 32 bits, with the same labels. Two 8-connected blobs
+    never share a 2 x 2 block of pixels, so a mask holds at most ceil(h/2) * ceil(w/2) of them,
+    and OpenCV refuses a 16-bit labelling that reaches 65 535 labels with the background."""
+    most = -(-h // 2) * -(-w // 2)
+    return cv2.CV_16U if most < 2**16 - 1 else cv2.CV_32S
 
 
 def _erode(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -140,11 +140,11 @@ class Detector:
         self.belt = BeltModel(((self.small_size[1] + 1) // 2, (self.small_size[0] + 1) // 2))
         self._colour_scale = 1.0
         self._dist: np.ndarray = np.zeros((self.small_size[1], self.small_size[0]), np.float32)
-        # For the band test, every frame: this frame and its foreground mask, both on the grid,
-        # and the grid frame minus the belt mean (BGR float32). Made from them only when a blob
-        # gets that far (`_grid_fg`, `_line_sums`): foreground or outside the ROI, on the grid,
-        # and the line sums.
-        self._frame: tuple[np.ndarray, np.ndarray] | None = None
+        # For the band test, every frame: the foreground mask on the grid (None until the belt
+        # model is ready), and the grid frame minus the belt mean (BGR float32). Made from them
+        # only when a blob gets that far (`_grid_fg`, `_line_sums`): foreground or outside the
+        # ROI, on the grid, and the line sums.
+        self._grid_mask: np.ndarray | None = None
         self._diff: np.ndarray = np.zeros((*self.belt.shape, 3), np.float32)
         self._grid_fg: np.ndarray | None = None
         self._line_sums: tuple[np.ndarray, np.ndarray] | None = None
@@ -215,8 +215,11 @@ class Detector:
         if self.cfg.faint_bodies:
             window = cv2.bitwise_or(window, self._faint_bodies(
                 fg, window, self.roi_mask[rows, cols]))
-        mask = np.zeros_like(self.roi_mask)
-        mask[rows, cols] = window
+        if window.shape == self.roi_mask.shape:
+            mask = window  # no roi, or one that fills the image: the window is the image
+        else:
+            mask = np.zeros_like(self.roi_mask)
+            mask[rows, cols] = window
         coarse = self.belt.coarse(small)
         diff = self.belt.difference(coarse)
         dist = self.belt.distance(diff)
@@ -225,7 +228,7 @@ class Detector:
             self._dist = dist
             self._spread = self.belt.spread()
         grid_mask = self.belt.coarse(mask)
-        self._frame = (coarse, grid_mask) if ready else None
+        self._grid_mask = grid_mask if ready else None
         self._diff = diff
         self._grid_fg = self._line_sums = None
         self._free = None
@@ -316,11 +319,10 @@ class Detector:
                     cells: tuple[np.ndarray, np.ndarray] | None = None) -> float:
         """The share of a blob's difference from the belt that the rest of its lines across the
         belt carry too (0 where that cannot be told)."""
-        if self._frame is None:
+        if self._grid_mask is None:
             return 0.0
-        _, grid_mask = self._frame
         if self._grid_fg is None:
-            self._grid_fg = (grid_mask > 0) | ~self._grid_roi
+            self._grid_fg = (self._grid_mask > 0) | ~self._grid_roi
         if self._line_sums is None:
             # Per line across the belt, running totals (from the first line) of the difference
             # and the count of free belt pixels: any run of lines is then two subtractions.
